@@ -15,8 +15,9 @@ Every function accepts any leading batch shape ``[..., 4]`` / ``[..., 3]``, floa
 no Python loops, so it can be traced by ``torch.compile`` and runs unchanged on CUDA.
 
 Zero-norm quaternions: :func:`normalize` maps a zero-norm input to the identity rotation
-``(1, 0, 0, 0)`` (documented, never NaN); :func:`quat_inv` raises ``ValueError`` only in
-:func:`check_quat` -- inside the hot path it clamps the squared norm so the result stays finite.
+``(1, 0, 0, 0)`` (documented, never NaN); :func:`quat_inv` maps it to the zero quaternion (finite, never
+NaN) and is exact for every other norm. Only :func:`check_quat` (a host-syncing validator for user input)
+raises ``ValueError``; nothing in the hot path does.
 """
 
 from __future__ import annotations
@@ -91,10 +92,13 @@ def quat_conjugate(q: torch.Tensor) -> torch.Tensor:
 
 
 def quat_inv(q: torch.Tensor) -> torch.Tensor:
-    """Inverse ``conjugate(q) / |q|^2``; shape ``[..., 4]``. Zero-norm input gives a zero quaternion
-    (finite, not NaN)."""
+    """Inverse ``conjugate(q) / |q|^2``; shape ``[..., 4]``, any norm. Zero-norm input gives a zero
+    quaternion (finite, not NaN)."""
+    _check_last_dim(q, 4, "q")
     norm_sq = (q * q).sum(dim=-1, keepdim=True)
-    return quat_conjugate(q) / norm_sq.clamp_min(_EPS)
+    # Clamp only at the dtype's smallest normal number: exact for every representable non-zero norm
+    # (|q|^2 >= tiny), finite below it (each component is then < sqrt(tiny), so the ratio < 1/sqrt(tiny)).
+    return quat_conjugate(q) / norm_sq.clamp_min(torch.finfo(norm_sq.dtype).tiny)
 
 
 def quat_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -125,6 +129,7 @@ def quat_apply(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
 
 def quat_apply_inverse(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
     """Rotate ``v [..., 3]`` by ``q⁻¹`` (world → body for a body orientation); ``q`` must be unit norm."""
+    _check_last_dim(q, 4, "q")
     return quat_apply(quat_conjugate(q), v)
 
 
@@ -144,8 +149,12 @@ def quat_to_rotation_matrix(q: torch.Tensor) -> torch.Tensor:
 
 def quat_from_axis_angle(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
     """Quaternion rotating by ``angle [...]`` radians about ``axis [..., 3]`` (normalised here; a zero axis
-    gives the identity)."""
+    gives the identity). ``angle`` may be a float or a tensor broadcastable to ``axis.shape[:-1]``."""
     _check_last_dim(axis, 3, "axis")
+    angle = torch.as_tensor(angle, dtype=axis.dtype, device=axis.device)
+    batch = torch.broadcast_shapes(axis.shape[:-1], angle.shape)
+    axis = axis.expand(batch + (3,))
+    angle = angle.expand(batch)
     norm = torch.linalg.vector_norm(axis, dim=-1, keepdim=True)
     unit = torch.where(norm > _EPS, axis / norm.clamp_min(_EPS), torch.zeros_like(axis))
     half = 0.5 * angle.unsqueeze(-1)
@@ -153,7 +162,11 @@ def quat_from_axis_angle(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tenso
 
 
 def quat_from_euler_xyz(roll: torch.Tensor, pitch: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
-    """Quaternion ``[..., 4]`` from extrinsic X-Y-Z Euler angles (radians), ``q = q_z ⊗ q_y ⊗ q_x``."""
+    """Quaternion ``[..., 4]`` from extrinsic X-Y-Z Euler angles (radians), ``q = q_z ⊗ q_y ⊗ q_x``.
+
+    The three angle tensors broadcast against each other (SciPy: ``Rotation.from_euler("xyz", ...)``).
+    """
+    roll, pitch, yaw = torch.broadcast_tensors(roll, pitch, yaw)
     cr, sr = torch.cos(roll * 0.5), torch.sin(roll * 0.5)
     cp, sp = torch.cos(pitch * 0.5), torch.sin(pitch * 0.5)
     cy, sy = torch.cos(yaw * 0.5), torch.sin(yaw * 0.5)
@@ -232,7 +245,8 @@ def combine_frame_transforms(
 
 def projected_gravity(q: torch.Tensor) -> torch.Tensor:
     """Unit gravity direction in the body frame, ``R(q)ᵀ (0, 0, -1)``; ``[..., 3]``. Reads
-    ``(0, 0, -1)`` for a level drone."""
+    ``(0, 0, -1)`` for a level drone; ``q`` must be unit norm."""
+    _check_last_dim(q, 4, "q")
     w, x, y, z = q.unbind(-1)
     # Third row of R(q), negated: closed form avoids building a vector and rotating it.
     return torch.stack((-2.0 * (x * z - w * y), -2.0 * (y * z + w * x), -(1.0 - 2.0 * (x * x + y * y))), dim=-1)
@@ -240,9 +254,11 @@ def projected_gravity(q: torch.Tensor) -> torch.Tensor:
 
 def wxyz_to_xyzw(q: torch.Tensor) -> torch.Tensor:
     """Reorder ``(w, x, y, z)`` → ``(x, y, z, w)`` (SciPy, Isaac Lab 3.x)."""
+    _check_last_dim(q, 4, "q")
     return torch.cat((q[..., 1:], q[..., :1]), dim=-1)
 
 
 def xyzw_to_wxyz(q: torch.Tensor) -> torch.Tensor:
     """Reorder ``(x, y, z, w)`` → ``(w, x, y, z)``."""
+    _check_last_dim(q, 4, "q")
     return torch.cat((q[..., 3:], q[..., :3]), dim=-1)

@@ -1,0 +1,153 @@
+"""The PPO recipe end to end at tiny scale: config overrides, training, logging, checkpoints, resume."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from recipes.ppo_navigation.checkpoint import CheckpointError, load_checkpoint, load_policy
+from recipes.ppo_navigation.config import PRESETS, make_config
+from recipes.ppo_navigation.train import main
+
+REPO = Path(__file__).resolve().parents[1]
+
+TINY = [
+    "env.num_envs=16",
+    "env.episode_length_s=1.0",
+    "collector.steps_per_env=8",
+    "model.actor_hidden=(16,16)",
+    "model.critic_hidden=(16,16)",
+    "optim.num_epochs=2",
+    "optim.num_minibatches=2",
+    "threads=1",
+    "logger.progress_bar=false",
+    "eval.final=false",
+    "checkpoint_interval=1",
+]
+
+
+def _rows(run_dir: Path) -> list[dict]:
+    with open(run_dir / "metrics.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_presets_carry_the_documented_numbers():
+    paper = make_config([])
+    assert paper.env.num_envs == 4096 and paper.collector.total_frames == 10_000_000
+    assert paper.model.actor_hidden == (128, 128) and paper.model.activation == "relu"
+    assert paper.loss.entropy_coeff > 0
+    isaac = make_config(["preset=isaaclab"])
+    assert isaac.frames_per_batch == 98_304 and isaac.collector.total_frames == 200 * 98_304
+    assert isaac.model.actor_hidden == (64, 64) and isaac.model.activation == "elu"
+    assert isaac.loss.entropy_coeff == 0.0 and isaac.seed == 42
+    assert isaac.optim.schedule == "adaptive_kl" and isaac.optim.desired_kl == 0.01
+    assert isaac.env.start_mode == "fixed" and isaac.env.reward.goal_bonus == 0.0
+    assert isaac.env.max_episode_steps == 499
+    assert set(PRESETS) == {"paper", "isaaclab", "fast"}
+
+
+def test_overrides_are_typed_and_validated():
+    cfg = make_config(["preset=fast", "env.num_envs=8", "optim.lr=0.001", "model.actor_hidden=(32,32)",
+                       "env.reward.goal_bonus=0", "model.normalize_observations=true"])
+    assert cfg.env.num_envs == 8 and cfg.optim.lr == 0.001 and cfg.model.actor_hidden == (32, 32)
+    assert cfg.env.reward.goal_bonus == 0.0 and cfg.model.normalize_observations is True
+    with pytest.raises(KeyError, match="nonsense"):
+        make_config(["optim.nonsense=1"])
+    with pytest.raises(ValueError, match="num_envs"):
+        make_config(["env.num_envs=0"])
+    with pytest.raises(ValueError, match="preset"):
+        make_config(["preset=unknown"])
+    with pytest.raises(ValueError, match="key=value"):
+        make_config(["env.num_envs"])
+
+
+def test_train_logs_checkpoints_and_resumes(tmp_path):
+    run = tmp_path / "run"
+    summary = main(make_config(TINY + ["collector.max_iterations=3", f"run_dir={run}"]))
+    assert summary["iterations"] == 3 and summary["frames"] == 3 * 16 * 8 and not summary["resumed"]
+    rows = _rows(run)
+    assert [int(r["iteration"]) for r in rows] == [1, 2, 3]
+    for column in ("frames", "time/train_s", "fps", "lr", "kl", "loss/objective", "loss/critic",
+                   "train/reward_per_step", "train/distance", "train/crash_rate", "train/timeout_rate",
+                   "train/success_rate"):
+        assert column in rows[0], column
+        assert all(r[column] != "" for r in rows)
+    # TorchRL's CSV logger wrote its own scalar files next to ours
+    assert any((run / "logs").rglob("*.csv"))
+    config = json.loads((run / "config.json").read_text())
+    assert config["env"]["num_envs"] == 16
+    state = load_checkpoint(run / "checkpoints" / "last.pt")
+    assert state["iteration"] == 3 and state["frames"] == 3 * 128
+    policy, saved_cfg = load_policy(run)
+    action = policy(torch.zeros(5, 12))
+    assert action.shape == (5, 4) and torch.isfinite(action).all() and action.abs().max() <= 1
+
+    resumed = main(make_config(TINY + ["collector.max_iterations=5", f"run_dir={run}"]))
+    assert resumed["resumed"] and resumed["iterations"] == 5 and resumed["frames"] == 5 * 128
+    assert [int(r["iteration"]) for r in _rows(run)] == [1, 2, 3, 4, 5]
+    assert resumed["train_time_s"] > summary["train_time_s"]
+
+
+def test_resume_restores_identical_weights(tmp_path):
+    run = tmp_path / "run"
+    main(make_config(TINY + ["collector.max_iterations=2", f"run_dir={run}"]))
+    before = load_checkpoint(run / "checkpoints" / "last.pt")["actor"]
+    # zero further iterations: the run must load the checkpoint and save it back unchanged
+    main(make_config(TINY + ["collector.max_iterations=2", f"run_dir={run}"]))
+    after = load_checkpoint(run / "checkpoints" / "last.pt")["actor"]
+    for key in before:
+        assert torch.equal(before[key], after[key]), key
+
+
+def test_bad_checkpoints_give_clear_errors(tmp_path):
+    garbage = tmp_path / "garbage.pt"
+    garbage.write_bytes(b"this is not a checkpoint")
+    with pytest.raises(CheckpointError, match="corrupt"):
+        load_checkpoint(garbage)
+    with pytest.raises(CheckpointError, match="no checkpoint"):
+        load_checkpoint(tmp_path / "missing.pt")
+    foreign = tmp_path / "foreign.pt"
+    torch.save({"weights": 1}, foreign)
+    with pytest.raises(CheckpointError, match="not a torchquad"):
+        load_checkpoint(foreign)
+
+    run = tmp_path / "run"
+    main(make_config(TINY + ["collector.max_iterations=1", f"run_dir={run}"]))
+    with pytest.raises(CheckpointError, match="model"):
+        main(make_config(TINY + ["collector.max_iterations=2", "model.actor_hidden=(8,8)", f"run_dir={run}"]))
+    # a truncated file (e.g. a copy interrupted half-way) is reported as corrupt
+    ckpt = run / "checkpoints" / "last.pt"
+    ckpt.write_bytes(ckpt.read_bytes()[:100])
+    with pytest.raises(CheckpointError, match="corrupt"):
+        main(make_config(TINY + ["collector.max_iterations=2", f"run_dir={run}"]))
+
+
+def test_a_killed_run_resumes_from_its_last_checkpoint(tmp_path):
+    run = tmp_path / "run"
+    args = [sys.executable, "-m", "recipes.ppo_navigation", *TINY, "collector.max_iterations=100000",
+            f"run_dir={run}"]
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    proc = subprocess.Popen(args, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    ckpt = run / "checkpoints" / "last.pt"
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and not (ckpt.exists() and load_checkpoint(ckpt)["iteration"] >= 2):
+            time.sleep(0.2)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    saved = load_checkpoint(ckpt)["iteration"]
+    assert saved >= 2
+    summary = main(make_config(TINY + [f"collector.max_iterations={saved + 2}", f"run_dir={run}"]))
+    assert summary["resumed"] and summary["iterations"] == saved + 2
+    iterations = [int(r["iteration"]) for r in _rows(run)]
+    assert iterations == list(range(1, saved + 3))
