@@ -24,6 +24,18 @@ gives ~400 rad/s² on a Crazyflie and an unbounded spin overflows float32 within
 
 Every function is free of Python-side data-dependent control flow and host syncs, so
 ``torch.compile`` accepts it and it runs unchanged on CUDA.
+
+Two implementations of the same equations:
+
+* :func:`step` / :func:`rollout_substeps` take a :class:`RigidBodyState` of ``[N, k]`` tensors and a
+  :class:`BodyParams` of tensors: the reference, general and easy to read.
+* :func:`step_components` / :func:`rollout_soa` are the *structure-of-arrays* fast path used by the
+  environments: every vector is a tuple of ``[N]`` component tensors (the state packed as one ``[13, N]``
+  tensor, rows ``p(3) q(4) v(3) ω(3)``, see :func:`state_to_soa`) and the mass properties and options
+  are plain Python numbers (:class:`PhysicsConstants`), so zero entries of the inertia tensor cost
+  nothing and ``torch.compile`` fuses a whole multi-substep call into one vectorised loop (≈4× faster than
+  compiling the ``[N, 3]`` version on CPU). Per-env domain randomisation enters as optional ``[N]``
+  ``mass_scale`` / ``inertia_scale`` tensors. Both paths agree to float32 rounding (tested).
 """
 
 from __future__ import annotations
@@ -46,6 +58,12 @@ __all__ = [
     "kinetic_energy",
     "angular_momentum_world",
     "INTEGRATORS",
+    "PhysicsConstants",
+    "physics_constants",
+    "step_components",
+    "rollout_soa",
+    "state_to_soa",
+    "soa_to_state",
 ]
 
 INTEGRATORS = ("semi_implicit_euler", "rk4")
@@ -295,3 +313,251 @@ def kinetic_energy(state: RigidBodyState, params: BodyParams) -> torch.Tensor:
 def angular_momentum_world(state: RigidBodyState, params: BodyParams) -> torch.Tensor:
     """Angular momentum about the centre of mass in the world frame ``[N, 3]``, kg·m²/s."""
     return _rotate(state.orientation, _matvec(params.inertia, state.angular_velocity))
+
+
+# ---- structure-of-arrays fast path ---------------------------------------------------------
+class PhysicsConstants(NamedTuple):
+    """Static (Python-number) physics options for :func:`step_components` / :func:`rollout_soa`.
+
+    ``inertia`` and ``inertia_inv`` are the body-frame 3×3 tensors flattened row-major (9 floats, kg·m²
+    and 1/(kg·m²)); ``drag`` the three body-frame linear drag coefficients, N·s/m (all zero: no drag);
+    the rest as in :func:`step`. Build one with :func:`physics_constants`.
+    """
+
+    mass: float
+    inertia: tuple
+    inertia_inv: tuple
+    drag: tuple = (0.0, 0.0, 0.0)
+    dt: float = 0.01
+    integrator: str = "semi_implicit_euler"
+    gravity: float = GRAVITY
+    max_angular_speed: float = 0.0
+    angular_damping: float = 0.0
+
+
+def physics_constants(
+    airframe: Airframe,
+    dt: float,
+    integrator: str = "semi_implicit_euler",
+    drag=(0.0, 0.0, 0.0),
+    gravity: float = GRAVITY,
+    max_angular_speed: float = 0.0,
+    angular_damping: float = 0.0,
+) -> PhysicsConstants:
+    """:class:`PhysicsConstants` of an :class:`~torchquad.airframe.Airframe` (validated)."""
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
+    if not dt > 0:
+        raise ValueError(f"dt must be > 0 s, got {dt!r}")
+    inertia = airframe.inertia_tensor(dtype=torch.float64)
+    inv = torch.linalg.inv(inertia)
+    return PhysicsConstants(
+        mass=float(airframe.mass),
+        inertia=tuple(float(x) for x in inertia.flatten()),
+        inertia_inv=tuple(float(x) for x in inv.flatten()),
+        drag=tuple(float(d) for d in drag),
+        dt=float(dt),
+        integrator=integrator,
+        gravity=float(gravity),
+        max_angular_speed=float(max_angular_speed),
+        angular_damping=float(angular_damping),
+    )
+
+
+def state_to_soa(state: RigidBodyState) -> torch.Tensor:
+    """Pack a :class:`RigidBodyState` into one ``[13, N]`` tensor (rows p, q, v, ω)."""
+    return torch.cat(tuple(state), dim=-1).T.contiguous()
+
+
+def soa_to_state(soa: torch.Tensor) -> RigidBodyState:
+    """Unpack a ``[13, N]`` tensor into a :class:`RigidBodyState` of contiguous ``[N, k]`` tensors."""
+    t = soa.T
+    return RigidBodyState(
+        t[:, 0:3].contiguous(), t[:, 3:7].contiguous(), t[:, 7:10].contiguous(), t[:, 10:13].contiguous()
+    )
+
+
+def _mv(m: tuple, x, y, z):
+    """``M @ (x, y, z)`` for a row-major 9-tuple of floats; zero entries are skipped."""
+    out = []
+    for r in range(3):
+        acc = None
+        for c, comp in enumerate((x, y, z)):
+            k = m[3 * r + c]
+            if k == 0.0:
+                continue
+            acc = comp * k if acc is None else acc + comp * k
+        out.append(torch.zeros_like(x) if acc is None else acc)
+    return out
+
+
+def rotation_components(qw, qx, qy, qz):
+    """Row-major entries of ``R(q)`` (body → world) from quaternion components (unit norm assumed)."""
+    xx, yy, zz = qx * qx, qy * qy, qz * qz
+    xy, xz, yz = qx * qy, qx * qz, qy * qz
+    wx, wy, wz = qw * qx, qw * qy, qw * qz
+    return (
+        1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy),
+        2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx),
+        2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy),
+    )
+
+
+def rotate_inverse_components(q, x, y, z):
+    """``R(q)ᵀ (x, y, z)`` (world → body) for quaternion components ``q = (w, x, y, z)``."""
+    r = rotation_components(*q)
+    return (r[0] * x + r[3] * y + r[6] * z, r[1] * x + r[4] * y + r[7] * z, r[2] * x + r[5] * y + r[8] * z)
+
+
+def _derivatives_soa(q, v, w, thrust, torque, c: PhysicsConstants, mass_scale, inertia_scale, wind):
+    qw, qx, qy, qz = q
+    vx, vy, vz = v
+    wx, wy, wz = w
+    r = rotation_components(qw, qx, qy, qz)
+    inv_m = 1.0 / c.mass if mass_scale is None else (1.0 / c.mass) / mass_scale
+    if any(d != 0.0 for d in c.drag):
+        ax_, ay_, az_ = (vx, vy, vz) if wind is None else (vx - wind[0], vy - wind[1], vz - wind[2])
+        bx = r[0] * ax_ + r[3] * ay_ + r[6] * az_
+        by = r[1] * ax_ + r[4] * ay_ + r[7] * az_
+        bz = r[2] * ax_ + r[5] * ay_ + r[8] * az_
+        fb = [None, None, thrust]
+        for i, (d, b) in enumerate(zip(c.drag, (bx, by, bz))):
+            if d != 0.0:
+                fb[i] = -d * b if fb[i] is None else fb[i] - d * b
+        acc = []
+        for row in range(3):
+            a = None
+            for col in range(3):
+                if fb[col] is not None:
+                    t = r[3 * row + col] * fb[col]
+                    a = t if a is None else a + t
+            acc.append(a * inv_m)
+        ax, ay, az = acc
+    else:
+        f = thrust * inv_m
+        ax, ay, az = r[2] * f, r[5] * f, r[8] * f
+    az = az - c.gravity
+    hx, hy, hz = _mv(c.inertia, wx, wy, wz)
+    if inertia_scale is not None:
+        hx, hy, hz = hx * inertia_scale, hy * inertia_scale, hz * inertia_scale
+    rx = torque[0] - (wy * hz - wz * hy)
+    ry = torque[1] - (wz * hx - wx * hz)
+    rz = torque[2] - (wx * hy - wy * hx)
+    alpha = _mv(c.inertia_inv, rx, ry, rz)
+    if inertia_scale is not None:
+        alpha = [a / inertia_scale for a in alpha]
+    return (ax, ay, az), tuple(alpha)
+
+
+def _limit_soa(w, c: PhysicsConstants):
+    wx, wy, wz = w
+    if c.angular_damping > 0.0:
+        k = 1.0 / (1.0 + c.dt * c.angular_damping)
+        wx, wy, wz = wx * k, wy * k, wz * k
+    if c.max_angular_speed > 0.0:
+        speed = torch.sqrt(wx * wx + wy * wy + wz * wz)
+        f = c.max_angular_speed / speed.clamp_min(c.max_angular_speed)
+        wx, wy, wz = wx * f, wy * f, wz * f
+    return wx, wy, wz
+
+
+def _normalize_soa(qw, qx, qy, qz):
+    norm = torch.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    ok = norm > 1e-12
+    inv = 1.0 / norm.clamp_min(1e-12)
+    return (torch.where(ok, qw * inv, 1.0), torch.where(ok, qx * inv, 0.0),
+            torch.where(ok, qy * inv, 0.0), torch.where(ok, qz * inv, 0.0))
+
+
+def step_components(
+    state: tuple,
+    thrust: torch.Tensor,
+    torque: tuple,
+    c: PhysicsConstants,
+    mass_scale: torch.Tensor | None = None,
+    inertia_scale: torch.Tensor | None = None,
+    wind: tuple | None = None,
+) -> tuple:
+    """One :func:`step` in structure-of-arrays form.
+
+    Args:
+        state: 13 ``[N]`` tensors ``(px, py, pz, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz)`` (frames and units
+            as :class:`RigidBodyState`).
+        thrust: ``[N]`` collective thrust along body +z, N (the body force is ``(0, 0, thrust)``).
+        torque: 3 ``[N]`` body moments, N·m.
+        c: :class:`PhysicsConstants`.
+        mass_scale / inertia_scale: optional ``[N]`` multipliers of the nominal mass / inertia tensor.
+        wind: optional 3 ``[N]`` world-frame wind velocities, m/s (acts only through ``c.drag``).
+
+    Returns the new state as 13 ``[N]`` tensors (orientation renormalised, ``|ω|`` limited as in :func:`step`).
+    """
+    p, q, v, w = state[0:3], state[3:7], state[7:10], state[10:13]
+    dt = c.dt
+    args = (thrust, torque, c, mass_scale, inertia_scale, wind)
+    if c.integrator == "semi_implicit_euler":
+        acc, alpha = _derivatives_soa(q, v, w, *args)
+        v = tuple(vi + ai * dt for vi, ai in zip(v, acc))
+        w = tuple(wi + ai * dt for wi, ai in zip(w, alpha))
+        p = tuple(pi + vi * dt for pi, vi in zip(p, v))
+        hx, hy, hz = (0.5 * dt) * w[0], (0.5 * dt) * w[1], (0.5 * dt) * w[2]
+        angle = torch.sqrt(hx * hx + hy * hy + hz * hz)
+        ca = torch.cos(angle)
+        s = torch.where(angle > 1e-6, torch.sin(angle) / angle.clamp_min(1e-6), 1.0 - angle * angle / 6.0)
+        bx, by, bz = hx * s, hy * s, hz * s
+        qw, qx, qy, qz = q
+        q = (qw * ca - qx * bx - qy * by - qz * bz,
+             qw * bx + qx * ca + qy * bz - qz * by,
+             qw * by - qx * bz + qy * ca + qz * bx,
+             qw * bz + qx * by - qy * bx + qz * ca)
+    elif c.integrator == "rk4":
+        def deriv(q_, v_, w_):
+            acc_, alpha_ = _derivatives_soa(q_, v_, w_, *args)
+            qw_, qx_, qy_, qz_ = q_
+            wx_, wy_, wz_ = w_
+            q_dot = (-0.5 * (qx_ * wx_ + qy_ * wy_ + qz_ * wz_),
+                     0.5 * (qw_ * wx_ + qy_ * wz_ - qz_ * wy_),
+                     0.5 * (qw_ * wy_ - qx_ * wz_ + qz_ * wx_),
+                     0.5 * (qw_ * wz_ + qx_ * wy_ - qy_ * wx_))
+            return v_, q_dot, acc_, alpha_
+
+        def add(x, k, h):
+            return tuple(xi + h * ki for xi, ki in zip(x, k))
+
+        k1 = deriv(q, v, w)
+        k2 = deriv(add(q, k1[1], 0.5 * dt), add(v, k1[2], 0.5 * dt), add(w, k1[3], 0.5 * dt))
+        k3 = deriv(add(q, k2[1], 0.5 * dt), add(v, k2[2], 0.5 * dt), add(w, k2[3], 0.5 * dt))
+        k4 = deriv(add(q, k3[1], dt), add(v, k3[2], dt), add(w, k3[3], dt))
+        sixth = dt / 6.0
+
+        def comb(x, j):
+            return tuple(x[i] + sixth * (k1[j][i] + 2.0 * k2[j][i] + 2.0 * k3[j][i] + k4[j][i])
+                         for i in range(len(x)))
+
+        p, q, v, w = comb(p, 0), comb(q, 1), comb(v, 2), comb(w, 3)
+    else:
+        raise ValueError(f"integrator must be one of {INTEGRATORS}, got {c.integrator!r}")
+    w = _limit_soa(w, c)
+    return (*p, *_normalize_soa(*q), *v, *w)
+
+
+def rollout_soa(
+    state: torch.Tensor,
+    thrust: torch.Tensor,
+    torque: torch.Tensor,
+    c: PhysicsConstants,
+    substeps: int = 1,
+    mass_scale: torch.Tensor | None = None,
+    inertia_scale: torch.Tensor | None = None,
+    wind: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """``substeps`` :func:`step_components` under a constant wrench on a packed ``[13, N]`` state.
+
+    ``thrust [N]``, ``torque [3, N]``, ``wind [3, N]`` or ``None``. Returns a new ``[13, N]`` tensor. Compile
+    it with ``torch.compile(rollout_soa, dynamic=False)``; ``substeps`` unrolls into one fused loop.
+    """
+    s = tuple(state.unbind(0))
+    tq = tuple(torque.unbind(0))
+    wd = None if wind is None else tuple(wind.unbind(0))
+    for _ in range(substeps):
+        s = step_components(s, thrust, tq, c, mass_scale, inertia_scale, wd)
+    return torch.stack(s, 0)

@@ -22,6 +22,8 @@ raises ``ValueError``; nothing in the hot path does.
 
 from __future__ import annotations
 
+import math
+
 import torch
 
 __all__ = [
@@ -182,15 +184,30 @@ def quat_from_euler_xyz(roll: torch.Tensor, pitch: torch.Tensor, yaw: torch.Tens
 
 
 def euler_xyz_from_quat(q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Extrinsic X-Y-Z Euler angles ``(roll, pitch, yaw)``, each ``[...]``, from ``q [..., 4]``.
+    """Extrinsic X-Y-Z Euler angles ``(roll, pitch, yaw)``, each ``[...]``, from ``q [..., 4]`` (any norm).
 
-    Roll and yaw lie in ``(-pi, pi]``, pitch in ``[-pi/2, pi/2]`` (clamped at gimbal lock, never NaN).
+    Roll and yaw lie in ``[-pi, pi)``, pitch in ``[-pi/2, pi/2]``; ``quat_from_euler_xyz`` of the result is
+    the same rotation as ``q`` everywhere, gimbal lock included. Computed with the direct quaternion method of
+    Bernardes & Viollet (2022, also SciPy's ``as_euler``): every angle comes from an ``atan2``, so pitch stays
+    accurate near ``±pi/2`` (an ``asin`` loses half its digits there) and roll/yaw are never NaN. At gimbal
+    lock (``|pitch| = pi/2``, where only ``roll ∓ yaw`` is defined) yaw is set to 0 and roll carries the
+    rotation. A zero-norm ``q`` reads as the identity (see :func:`normalize`): all three angles 0.
     """
     q = normalize(q)
     w, x, y, z = q.unbind(-1)
-    roll = torch.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = torch.asin((2.0 * (w * y - z * x)).clamp(-1.0, 1.0))
-    yaw = torch.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    # Permuted components for the Tait-Bryan sequence x-y-z (even permutation, sign +1).
+    a, b, c, d = w - y, x + z, y + w, z - x
+    n_ab, n_cd = torch.hypot(a, b), torch.hypot(c, d)
+    pitch = 2.0 * torch.atan2(n_cd, n_ab) - 0.5 * math.pi
+    half_sum, half_diff = torch.atan2(b, a), torch.atan2(d, c)
+    eps = 16.0 * torch.finfo(q.dtype).eps  # |(a, b, c, d)| = sqrt(2) for a unit q
+    lock_down = n_cd <= eps  # pitch = -pi/2: only roll + yaw = 2 * half_sum is defined
+    lock_up = n_ab <= eps  # pitch = +pi/2: only roll - yaw = -2 * half_diff is defined
+    roll = torch.where(lock_down, 2.0 * half_sum, torch.where(lock_up, -2.0 * half_diff, half_sum - half_diff))
+    yaw = torch.where(lock_down | lock_up, torch.zeros_like(half_sum), half_sum + half_diff)
+    two_pi = 2.0 * math.pi
+    roll = torch.remainder(roll + math.pi, two_pi) - math.pi
+    yaw = torch.remainder(yaw + math.pi, two_pi) - math.pi
     return roll, pitch, yaw
 
 

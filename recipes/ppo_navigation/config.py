@@ -33,6 +33,7 @@ class CollectorConfig:
     steps_per_env: int = 24          # rollout length per env per iteration
     total_frames: int = 10_000_000   # env steps over the whole run (all envs)
     max_iterations: int = 0          # > 0 stops after this many iterations regardless of frames
+    max_train_seconds: float = 0.0   # > 0 stops once the training clock passes this many seconds
 
 
 @dataclass

@@ -323,6 +323,8 @@ def main(cfg: TrainConfig) -> dict:
                 progress.set_postfix(postfix)
             if cfg.checkpoint_interval > 0 and iteration % cfg.checkpoint_interval == 0:
                 checkpoint()
+            if cfg.collector.max_train_seconds > 0 and train_time >= cfg.collector.max_train_seconds:
+                stop = True
             if stop:
                 break
             t_iter = time.perf_counter()
@@ -342,11 +344,25 @@ def main(cfg: TrainConfig) -> dict:
 
 # ---------------------------------------------------------------- evaluation hooks
 def _quick_eval(actor, cfg: TrainConfig, episodes: int) -> dict:
-    """Held-goal success of the deterministic policy on fresh episodes (off the training clock)."""
-    from recipes.evaluate.evaluate import quick_evaluate
+    """Held-goal success and precision of the deterministic policy on fresh episodes of the training task
+    (seeded apart from training; run off the training clock). Flat dict of headline numbers."""
+    from recipes.evaluate.metrics import summarize
+    from recipes.evaluate.rollout import rollout_episodes
 
     policy = deterministic_policy_module(actor)
-    return quick_evaluate(policy, cfg.env, num_episodes=episodes, seed=10_000 + cfg.seed)
+    was_training = policy.training
+    m = summarize(rollout_episodes(cfg.env, policy, num_episodes=episodes, seed=10_000 + cfg.seed))
+    policy.train(was_training)
+    return {
+        "success_rate": m["success_rate"],
+        "crash_rate": m["crash_rate"],
+        "final_distance_median": m["final_distance_m"]["median"],
+        "final_distance_p95": m["final_distance_m"]["p95"],
+        "steady_state_offset": m["steady_state_offset_m"]["median"],
+        "hover_drift_rms": m["hover_drift_m"]["median"],
+        "overshoot_mean": m["overshoot_m"]["mean"],
+        "time_to_reach_mean": m["time_to_reach_s"]["mean"],
+    }
 
 
 def _final_eval(actor, cfg: TrainConfig, run_dir: Path, rows: list[dict]) -> dict:

@@ -27,8 +27,8 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from .. import dynamics
-from ..dynamics import BodyParams, RigidBodyState
-from ..frames import quat_from_euler_xyz
+from ..dynamics import BodyParams
+from . import _step_kernel
 from .config import PointToPointConfig
 
 __all__ = ["PointToPointEnv", "REWARD_TERM_NAMES"]
@@ -36,13 +36,47 @@ __all__ = ["PointToPointEnv", "REWARD_TERM_NAMES"]
 REWARD_TERM_NAMES = ("lin_vel", "ang_vel", "distance_to_goal", "goal_reached")
 
 
-def _observe(position, orientation, linear_velocity, angular_velocity, goal):
-    """The 12-value body-frame observation ``[N, 12]`` (see module docstring)."""
-    w, x, y, z = orientation.unbind(-1)
-    gravity_b = torch.stack((-2.0 * (x * z - w * y), -2.0 * (y * z + w * x), -(1.0 - 2.0 * (x * x + y * y))), -1)
-    lin_vel_b = dynamics._rotate_inverse(orientation, linear_velocity)
-    goal_b = dynamics._rotate_inverse(orientation, goal - position)  # = subtract_frame_transforms(p, q, goal)[0]
-    return torch.cat((lin_vel_b, angular_velocity, gravity_b, goal_b), dim=-1)
+class _StateView:
+    """A public ``[N, k]`` (or ``[N]``) view of one structure-of-arrays buffer of the env.
+
+    Reading gives a view (in-place edits write through); assigning copies the value in (broadcast).
+    Effects that are off in the config have no buffer: reading gives the neutral value, assigning raises.
+    """
+
+    def __init__(self, key: str, rows=None, layout: str = "T", neutral=None):
+        self.key, self.rows, self.layout, self.neutral = key, rows, layout, neutral
+
+    def __set_name__(self, owner, name):
+        self.name = name
+
+    def __get__(self, env, owner=None):
+        if env is None:
+            return self
+        t = env._st.get(self.key)
+        if t is None:
+            return self.neutral(env)
+        if self.rows is not None:
+            t = t[self.rows]
+        if self.layout == "T":
+            return t.T
+        if self.layout == "col":
+            return t.unsqueeze(-1)
+        return t
+
+    def __set__(self, env, value):
+        if self.key not in env._st:
+            raise AttributeError(f"{self.name} cannot be set: the effect is off in this env's config")
+        view = self.__get__(env)
+        value = torch.as_tensor(value, dtype=view.dtype, device=view.device)
+        buf = env._st[self.key].clone()
+        env._st[self.key] = buf
+        self.__get__(env).copy_(value.expand(view.shape))
+
+
+def _full(shape_fn, value_fn, dtype=torch.float32):
+    def make(env):
+        return torch.full(shape_fn(env), value_fn(env), dtype=dtype, device=env.device)
+    return make
 
 
 class PointToPointEnv(EnvBase):
@@ -52,12 +86,58 @@ class PointToPointEnv(EnvBase):
         config: a :class:`PointToPointConfig`; keyword arguments override its fields
             (e.g. ``PointToPointEnv(num_envs=256, device="cuda")``).
         seed: seeds the env's own ``torch.Generator`` (resets, noise); same seed → identical rollouts.
+
+    Performance: the whole control step (clamp → wrench → substeps → observation → reward → dones) is one
+    pure function and the partial reset another (:mod:`torchquad.envs._step_kernel`), on a
+    structure-of-arrays state. ``compile_physics=True`` compiles both with ``torch.compile`` (first call
+    takes seconds; the kernels run under ``torch.no_grad()``). :meth:`step_and_maybe_reset` has a fused fast
+    path (step, then reset of the done envs with ``torch.where``, no host sync) that returns exactly what
+    TorchRL's generic implementation returns; it falls back to the generic one for anything unusual
+    (hooks, partial steps, a preset ``"next"``, another device).
+
+    Randomness: each step draws one ``[K, N]`` block of uniforms from the env's generator; the rows a
+    reset needs are drawn together with the step before it (so the generic ``step`` + ``reset`` path and
+    the fused path consume the same numbers and give identical results).
+
+    State attributes (views, ``[N, k]``): ``position``, ``orientation`` (w, x, y, z), ``linear_velocity``
+    (world), ``angular_velocity`` (body), ``goal``, ``step_count`` ``[N]``, ``episode_reward_terms``, and
+    the per-episode effect state ``mass_scale``, ``inertia_scale``, ``thrust_to_weight``, ``moment_scale``,
+    ``thrust_bias`` (``[N, 1]``), ``wind_mean``, ``wind_gust`` (``[N, 3]``), ``motor_wrench`` (``[N, 4]``,
+    the lagged (F, τx, τy, τz) actually applied), ``fault_step``, ``fault_rotor`` (``[N]``).
     """
 
     reward_term_names = REWARD_TERM_NAMES
 
+    position = _StateView("state", slice(0, 3))
+    orientation = _StateView("state", slice(3, 7))
+    linear_velocity = _StateView("state", slice(7, 10))
+    angular_velocity = _StateView("state", slice(10, 13))
+    goal = _StateView("goal")
+    step_count = _StateView("count", layout="flat")
+    episode_reward_terms = _StateView("ep")
+    mass_scale = _StateView("mass_scale", layout="col", neutral=_full(lambda e: (e.num_envs, 1), lambda e: 1.0))
+    inertia_scale = _StateView("inertia_scale", layout="col",
+                               neutral=_full(lambda e: (e.num_envs, 1), lambda e: 1.0))
+    thrust_to_weight = _StateView("ttw", layout="col", neutral=_full(
+        lambda e: (e.num_envs, 1), lambda e: e.config.airframe.thrust_to_weight))
+    moment_scale = _StateView("moment", layout="col", neutral=_full(
+        lambda e: (e.num_envs, 1), lambda e: e.config.airframe.moment_scale))
+    thrust_bias = _StateView("bias", layout="col", neutral=_full(lambda e: (e.num_envs, 1), lambda e: 1.0))
+    wind_mean = _StateView("wind_mean", neutral=lambda e: torch.tensor(
+        e.config.effects.wind_mean, dtype=e.dtype, device=e.device).expand(e.num_envs, 3).clone())
+    wind_gust = _StateView("wind_gust", neutral=_full(lambda e: (e.num_envs, 3), lambda e: 0.0))
+    motor_wrench = _StateView("motor", neutral=_full(lambda e: (e.num_envs, 4), lambda e: 0.0))
+    fault_step = _StateView("fault_step", layout="flat",
+                            neutral=_full(lambda e: (e.num_envs,), lambda e: -1, torch.long))
+    fault_rotor = _StateView("fault_rotor", layout="flat",
+                             neutral=_full(lambda e: (e.num_envs,), lambda e: 0, torch.long))
+
+    _STATE_KEYS = ("position", "orientation", "linear_velocity", "angular_velocity", "goal", "step_count")
+
     def __init__(self, config: PointToPointConfig | None = None, seed: int | None = 0, **overrides):
-        config = (config or PointToPointConfig()).replace(**overrides) if overrides else (config or PointToPointConfig())
+        config = config or PointToPointConfig()
+        if overrides:
+            config = config.replace(**overrides)
         self.config = config
         device = torch.device(config.device)
         super().__init__(batch_size=torch.Size([config.num_envs]), device=device)
@@ -74,32 +154,39 @@ class PointToPointEnv(EnvBase):
         fx = dict(dtype=self.dtype, device=device)
         self._nominal = dynamics.body_params(af, drag=config.effects.drag, **fx)
         self._mixer = af.mixer_matrix(**fx)
-        self._mixer_inv = torch.linalg.pinv(self._mixer)
-        # simulator state
-        self.position = torch.zeros(n, 3, **fx)
-        self.orientation = torch.zeros(n, 4, **fx)
-        self.orientation[:, 0] = 1.0
-        self.linear_velocity = torch.zeros(n, 3, **fx)
-        self.angular_velocity = torch.zeros(n, 3, **fx)
-        self.goal = torch.zeros(n, 3, **fx)
-        self.step_count = torch.zeros(n, dtype=torch.long, device=device)
-        self.episode_reward_terms = torch.zeros(n, len(REWARD_TERM_NAMES), **fx)
-        # per-episode effect state (neutral values when the effect is off)
-        self.mass_scale = torch.ones(n, 1, **fx)
-        self.inertia_scale = torch.ones(n, 1, **fx)
-        self.thrust_to_weight = torch.full((n, 1), af.thrust_to_weight, **fx)
-        self.moment_scale = torch.full((n, 1), af.moment_scale, **fx)
-        self.thrust_bias = torch.ones(n, 1, **fx)
-        self.wind_mean = torch.tensor(config.effects.wind_mean, **fx).expand(n, 3).clone()
-        self.wind_gust = torch.zeros(n, 3, **fx)
-        self.motor_wrench = torch.zeros(n, 4, **fx)  # lagged (F_z, tau) actually applied
-        self.fault_step = torch.full((n,), -1, dtype=torch.long, device=device)
-        self.fault_rotor = torch.zeros(n, dtype=torch.long, device=device)
+        self._mixer_inv = torch.linalg.pinv(af.mixer_matrix(dtype=torch.float64)).to(**fx)
+        self._kernels = _step_kernel.make_kernels(config, self._mixer, self._mixer_inv)
+        self._st = self._initial_state()
+        self._pending_reset_draws: torch.Tensor | None = None
         self._first_reset = True
-        self._physics = (
-            torch.compile(dynamics.rollout_substeps, dynamic=False) if config.compile_physics
-            else dynamics.rollout_substeps
-        )
+        self._compiled: dict = {}
+        # the kwargs of the generic reset path; set by _reset
+        self._fast_path = True
+
+    def _initial_state(self) -> dict:
+        n, cfg, fx = self.num_envs, self.config, self.config.effects
+        f = dict(dtype=self.dtype, device=self.device)
+        state = torch.zeros(13, n, **f)
+        state[3] = 1.0
+        st = {"state": state, "goal": torch.zeros(3, n, **f),
+              "count": torch.zeros(n, dtype=torch.long, device=self.device), "ep": torch.zeros(4, n, **f)}
+        af = cfg.airframe
+        init = {
+            "mass_scale": lambda: torch.ones(n, **f),
+            "inertia_scale": lambda: torch.ones(n, **f),
+            "ttw": lambda: torch.full((n,), af.thrust_to_weight, **f),
+            "moment": lambda: torch.full((n,), af.moment_scale, **f),
+            "bias": lambda: torch.ones(n, **f),
+            "wind_mean": lambda: torch.tensor(fx.wind_mean, **f).unsqueeze(-1).expand(3, n).contiguous(),
+            "wind_gust": lambda: torch.zeros(3, n, **f),
+            "motor": lambda: torch.zeros(4, n, **f),
+            "fault_step": lambda: torch.full((n,), -1, dtype=torch.long, device=self.device),
+            "fault_rotor": lambda: torch.zeros(n, dtype=torch.long, device=self.device),
+        }
+        for key in self._kernels.state_keys:
+            if key not in st:
+                st[key] = init[key]()
+        return st
 
     # ------------------------------------------------------------------ specs
     def _make_specs(self) -> None:
@@ -133,45 +220,51 @@ class PointToPointEnv(EnvBase):
     # ------------------------------------------------------------------ seeding / RNG
     def _set_seed(self, seed: int | None):
         self._generator.manual_seed(0 if seed is None else int(seed))
+        self._pending_reset_draws = None
         return seed
 
-    def _rand(self, *shape) -> torch.Tensor:
-        return torch.rand(*shape, generator=self._generator, device=self.device, dtype=self.dtype)
+    def _draw(self, rows: int) -> torch.Tensor | None:
+        """One ``[rows, N]`` block of U[0, 1) draws from the env's generator (``None`` if ``rows == 0``)."""
+        if rows == 0:
+            return None
+        return torch.rand(rows, self.num_envs, generator=self._generator, device=self.device, dtype=self.dtype)
 
-    def _randn(self, *shape) -> torch.Tensor:
-        return torch.randn(*shape, generator=self._generator, device=self.device, dtype=self.dtype)
+    # ------------------------------------------------------------------ kernels
+    def _kernel(self, name: str):
+        """The step or reset kernel, compiled on first use when ``compile_physics`` is set."""
+        fn = self._compiled.get(name)
+        if fn is None:
+            fn = getattr(self._kernels, name)
+            if self.config.compile_physics:
+                compiled = torch.compile(fn, dynamic=False, fullgraph=True)
 
-    def _uniform(self, ranges, n: int) -> torch.Tensor:
-        """``[n, len(ranges)]`` samples, column ``j`` uniform in ``ranges[j]``."""
-        r = torch.tensor(ranges, dtype=self.dtype, device=self.device)
-        return r[:, 0] + (r[:, 1] - r[:, 0]) * self._rand(n, len(ranges))
+                def fn(*args, _compiled=compiled):
+                    with torch.no_grad():
+                        return _compiled(*args)
+            self._compiled[name] = fn
+        return fn
 
     # ------------------------------------------------------------------ state access
     def get_state(self) -> dict[str, torch.Tensor]:
         """Copies of the simulator state: position, orientation (w,x,y,z), linear_velocity (world),
         angular_velocity (body), goal, step_count."""
-        return {
-            "position": self.position.clone(),
-            "orientation": self.orientation.clone(),
-            "linear_velocity": self.linear_velocity.clone(),
-            "angular_velocity": self.angular_velocity.clone(),
-            "goal": self.goal.clone(),
-            "step_count": self.step_count.clone(),
-        }
+        return {key: getattr(self, key).clone() for key in self._STATE_KEYS}
 
     def set_state(self, env_ids=None, **values: torch.Tensor) -> None:
         """Overwrite parts of the simulator state, e.g. ``set_state(position=p, goal=g)``.
 
         ``env_ids`` (index tensor or bool mask) selects rows; values are broadcast to them. Keys as in
-        :meth:`get_state`. Orientations are normalised; non-finite values raise ``ValueError``.
-        Call :meth:`observe` afterwards to read the matching observation.
+        :meth:`get_state`. Orientations are normalised; non-finite values and zero-norm quaternions raise
+        ``ValueError`` (and nothing is changed). Call :meth:`observe` afterwards to read the matching observation.
         """
-        allowed = ("position", "orientation", "linear_velocity", "angular_velocity", "goal", "step_count")
         idx = slice(None) if env_ids is None else env_ids
+        if isinstance(idx, torch.Tensor):
+            idx = idx.to(self.device)
+        staged = {}
         for key, value in values.items():
-            if key not in allowed:
-                raise KeyError(f"unknown state key {key!r}; allowed: {allowed}")
-            target = getattr(self, key)
+            if key not in self._STATE_KEYS:
+                raise KeyError(f"unknown state key {key!r}; allowed: {self._STATE_KEYS}")
+            target = getattr(self, key).clone()
             value = torch.as_tensor(value, device=self.device, dtype=target.dtype)
             if value.is_floating_point() and not torch.isfinite(value).all():
                 raise ValueError(f"set_state: {key} contains NaN or inf")
@@ -181,255 +274,123 @@ class PointToPointEnv(EnvBase):
                     raise ValueError("set_state: orientation has a zero-norm quaternion")
                 value = value / norm
             target[idx] = value
+            staged[key] = target
+        for key, target in staged.items():
+            setattr(self, key, target)
 
     def observe(self) -> torch.Tensor:
         """The current observation ``[N, 12]`` computed from the simulator state."""
-        return _observe(self.position, self.orientation, self.linear_velocity, self.angular_velocity, self.goal)
+        s = self._st["state"].unbind(0)
+        obs, _ = _step_kernel.observation_components(s[0:3], s[3:7], s[7:10], s[10:13], self._st["goal"].unbind(0))
+        return torch.stack(obs, -1)
 
     # ------------------------------------------------------------------ resets
-    def _sample_start_and_goal(self, n: int):
-        cfg = self.config
-        if cfg.start_mode == "fixed":
-            start = torch.tensor(cfg.fixed_start, dtype=self.dtype, device=self.device).expand(n, 3)
-        else:
-            start = self._uniform((cfg.start_x_range, cfg.start_y_range, cfg.start_z_range), n)
-        yaw = self._uniform((cfg.start_yaw_range,), n)[:, 0]
-        if cfg.start_tilt_max > 0:
-            # tilt axis uniform in the horizontal plane, angle uniform in [0, start_tilt_max]
-            phi = 2 * math.pi * self._rand(n)
-            tilt = cfg.start_tilt_max * self._rand(n)
-            roll, pitch = tilt * torch.cos(phi), tilt * torch.sin(phi)
-        else:
-            roll = pitch = torch.zeros_like(yaw)
-        orientation = quat_from_euler_xyz(roll, pitch, yaw)
-        goal = self._sample_goal(start, yaw, n)
-        return start, orientation, goal
-
-    def _sample_goal(self, reference: torch.Tensor, yaw: torch.Tensor, n: int, tries: int = 8) -> torch.Tensor:
-        """Goals for ``n`` envs, at least ``min_start_goal_distance`` from ``reference`` where possible
-        (``tries`` vectorised candidates, first valid one wins; no host sync)."""
-        cfg = self.config
-        if cfg.goal_mode == "world":
-            cand = self._uniform((cfg.goal_x_range, cfg.goal_y_range, cfg.goal_z_range), n * tries).view(tries, n, 3)
-        else:
-            off = self._uniform((cfg.goal_offset_x_range, cfg.goal_offset_y_range, cfg.goal_offset_z_range),
-                                n * tries).view(tries, n, 3)
-            c, s = torch.cos(yaw), torch.sin(yaw)
-            world_off = torch.stack((c * off[..., 0] - s * off[..., 1], s * off[..., 0] + c * off[..., 1], off[..., 2]), -1)
-            cand = reference + world_off
-            cand[..., 2] = cand[..., 2].clamp(cfg.min_height + 0.2, cfg.max_height - 0.2)
-        dist = torch.linalg.vector_norm(cand - reference, dim=-1)  # [tries, n]
-        ok = dist >= cfg.min_start_goal_distance
-        ok[-1] = True
-        first = ok.to(torch.int8).argmax(dim=0)  # first valid candidate
-        return cand.gather(0, first.view(1, n, 1).expand(1, n, 3))[0]
-
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         n = self.num_envs
-        cfg = self.config
         if tensordict is not None and "_reset" in tensordict.keys():
-            mask = tensordict.get("_reset").view(n)
+            mask = tensordict.get("_reset").reshape(n).to(self.device)
         else:
             mask = torch.ones(n, dtype=torch.bool, device=self.device)
-        m1 = mask.unsqueeze(-1)
-        start, orientation, goal = self._sample_start_and_goal(n)
-        self.position = torch.where(m1, start, self.position)
-        self.orientation = torch.where(m1, orientation, self.orientation)
-        lin = self._randn(n, 3) * cfg.start_lin_vel_std if cfg.start_lin_vel_std > 0 else torch.zeros_like(start)
-        ang = self._randn(n, 3) * cfg.start_ang_vel_std if cfg.start_ang_vel_std > 0 else torch.zeros_like(start)
-        self.linear_velocity = torch.where(m1, lin, self.linear_velocity)
-        self.angular_velocity = torch.where(m1, ang, self.angular_velocity)
-        self.goal = torch.where(m1, goal, self.goal)
-        if self._first_reset and cfg.stagger_first_episode:
-            # Isaac Lab spreads the first episode's counters over [0, T) so resets are staggered.
-            start_count = torch.randint(0, self.max_episode_steps, (n,), generator=self._generator,
-                                        device=self.device)
+        draws, self._pending_reset_draws = self._pending_reset_draws, None
+        if draws is None:
+            draws = self._draw(self._kernels.reset_draws)
+        if self._first_reset:
+            start_count = None
+            if self.config.stagger_first_episode:
+                # Isaac Lab spreads the first episode's counters over [0, T) so resets are staggered.
+                start_count = torch.randint(0, self.max_episode_steps, (n,), generator=self._generator,
+                                            device=self.device)
+            self._first_reset = False
+            self._st, out = self._kernels.reset(self._st, mask, draws, start_count, None)  # once: eager
         else:
-            start_count = torch.zeros(n, dtype=torch.long, device=self.device)
-        self._first_reset = False
-        self.step_count = torch.where(mask, start_count, self.step_count)
-        self.episode_reward_terms = torch.where(m1, torch.zeros_like(self.episode_reward_terms),
-                                                self.episode_reward_terms)
-        self._reset_effects(mask)
-        out = {"observation": self.observe()}
-        zeros = torch.zeros(n, 1, dtype=torch.bool, device=self.device)
-        out.update(done=zeros, terminated=zeros.clone(), truncated=zeros.clone())
-        if cfg.report_info:
-            out["info"] = self._info(self._distance(), torch.zeros_like(zeros),
-                                     torch.zeros_like(self.episode_reward_terms))
-        return TensorDict(out, batch_size=self.batch_size, device=self.device)
-
-    def _reset_effects(self, mask: torch.Tensor) -> None:
-        fx = self.config.effects
-        n = self.num_envs
-        m1 = mask.unsqueeze(-1)
-        af = self.config.airframe
-
-        def draw(rng):
-            return self._uniform((rng,), n)
-
-        if fx.randomizes_body:
-            self.mass_scale = torch.where(m1, draw(fx.mass_range), self.mass_scale)
-            self.inertia_scale = torch.where(m1, draw(fx.inertia_range), self.inertia_scale)
-        if fx.thrust_to_weight_range != (1.0, 1.0):
-            self.thrust_to_weight = torch.where(m1, af.thrust_to_weight * draw(fx.thrust_to_weight_range),
-                                                self.thrust_to_weight)
-        if fx.moment_scale_range != (1.0, 1.0):
-            self.moment_scale = torch.where(m1, af.moment_scale * draw(fx.moment_scale_range), self.moment_scale)
-        if fx.thrust_bias_range != (1.0, 1.0):
-            self.thrust_bias = torch.where(m1, draw(fx.thrust_bias_range), self.thrust_bias)
-        if fx.wind_enabled:
-            mean = torch.tensor(fx.wind_mean, dtype=self.dtype, device=self.device).expand(n, 3)
-            if fx.wind_random_direction:
-                psi = 2 * math.pi * self._rand(n)
-                c, s = torch.cos(psi), torch.sin(psi)
-                mean = torch.stack((c * mean[:, 0] - s * mean[:, 1], s * mean[:, 0] + c * mean[:, 1], mean[:, 2]), -1)
-            self.wind_mean = torch.where(m1, mean, self.wind_mean)
-            gust = self._randn(n, 3) * fx.wind_gust_std  # start the OU process in its stationary law
-            self.wind_gust = torch.where(m1, gust, self.wind_gust)
-        if fx.motor_time_constant > 0:
-            hover = torch.zeros(n, 4, dtype=self.dtype, device=self.device)
-            hover[:, 0] = af.mass * self.config.gravity * self.mass_scale[:, 0]
-            self.motor_wrench = torch.where(m1, hover, self.motor_wrench)
-        if fx.rotor_failure_prob > 0:
-            fails = self._rand(n) < fx.rotor_failure_prob
-            at = torch.randint(0, self.max_episode_steps, (n,), generator=self._generator, device=self.device)
-            rotor = torch.randint(0, af.num_rotors, (n,), generator=self._generator, device=self.device)
-            self.fault_step = torch.where(mask, torch.where(fails, at, torch.full_like(at, -1)), self.fault_step)
-            self.fault_rotor = torch.where(mask, rotor, self.fault_rotor)
+            self._st, out = self._kernel("reset")(self._st, mask, draws, None, None)
+        return self._output_td(out)
 
     # ------------------------------------------------------------------ step
     def _body_params(self) -> BodyParams:
+        """Mass properties in use (per env when domain randomisation is on)."""
         if not self.config.effects.randomizes_body:
             return self._nominal
         nom = self._nominal
-        mass = nom.mass * self.mass_scale
         s = self.inertia_scale.unsqueeze(-1)
-        return BodyParams(mass, nom.inertia * s, nom.inertia_inv / s, nom.drag)
+        return BodyParams(nom.mass * self.mass_scale, nom.inertia * s, nom.inertia_inv / s, nom.drag)
 
-    def _commanded_wrench(self, action: torch.Tensor):
-        """Body force and torque ``[N, 3]`` each from a clamped action, with actuator effects applied."""
-        fx = self.config.effects
-        cfg = self.config
-        nominal_mass = cfg.airframe.mass
-        thrust = self.thrust_to_weight * nominal_mass * cfg.gravity * (action[:, :1] + 1.0) * 0.5
-        torque = self.moment_scale * action[:, 1:4]
-        thrust = thrust * self.thrust_bias
-        if fx.thrust_noise_std > 0:
-            thrust = thrust * (1.0 + fx.thrust_noise_std * self._randn(self.num_envs, 1)).clamp_min(0.0)
-        wrench = torch.cat((thrust, torque), dim=-1)
-        if fx.rotor_failure_prob > 0:
-            # allocate the wrench to rotors, weaken the failed rotor, and mix back
-            rotor_f = wrench @ self._mixer_inv.T
-            failed = (self.fault_step >= 0) & (self.step_count >= self.fault_step)
-            onehot = torch.nn.functional.one_hot(self.fault_rotor, self.config.airframe.num_rotors).to(self.dtype)
-            scale = 1.0 - onehot * (1.0 - fx.rotor_failure_thrust) * failed.unsqueeze(-1).to(self.dtype)
-            wrench = (rotor_f * scale) @ self._mixer.T
-        return wrench
+    def _commanded_wrench(self, action: torch.Tensor) -> torch.Tensor:
+        """``[N, 4]`` (F, τx, τy, τz) the action commands now, with thrust bias/noise and rotor faults applied
+        (before the motor lag). Draws fresh thrust noise from the env's generator."""
+        noise = None
+        if self.config.effects.thrust_noise_std > 0:
+            noise = torch.randn(self.num_envs, generator=self._generator, device=self.device, dtype=self.dtype)
+        thrust, torque = self._kernels.commanded_wrench(self._st, action.clamp(-1.0, 1.0), noise)
+        return torch.stack((thrust, *torque), -1)
 
-    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        cfg = self.config
-        fx = cfg.effects
+    def _checked_action(self, tensordict: TensorDictBase) -> torch.Tensor:
         action = tensordict.get("action")
         if action.shape != (self.num_envs, 4):
             raise ValueError(f"action must have shape ({self.num_envs}, 4), got {tuple(action.shape)}")
-        finite = torch.isfinite(action)
-        if cfg.nonfinite_actions == "error":
-            torch._assert_async(finite.all(), "action contains NaN or inf (set nonfinite_actions='zero' to sanitise)")
-        else:
-            action = torch.where(finite, action, torch.zeros_like(action))
-        action = action.clamp(-1.0, 1.0)
-        wrench = self._commanded_wrench(action)
-        params = self._body_params()
-        wind = None
-        if fx.wind_enabled:
-            tau = fx.wind_gust_tau
-            decay = math.exp(-self.step_dt / tau)
-            self.wind_gust = decay * self.wind_gust + fx.wind_gust_std * math.sqrt(1 - decay * decay) * self._randn(
-                self.num_envs, 3)
-            wind = self.wind_mean + self.wind_gust
-        state = RigidBodyState(self.position, self.orientation, self.linear_velocity, self.angular_velocity)
-        common = dict(
-            params=params, dt=cfg.physics_dt, integrator=cfg.integrator, wind_velocity=wind,
-            gravity=cfg.gravity, max_angular_speed=cfg.max_angular_speed, angular_damping=cfg.angular_damping,
-            use_drag=fx.drag_enabled,
+        return action.to(device=self.device, dtype=self.dtype).contiguous()
+
+    def _run_step(self, action: torch.Tensor) -> dict:
+        """Advance the state by one control step; returns the step kernel's outputs. The rows of the next
+        reset are drawn with the step's own and kept for :meth:`_reset`."""
+        k = self._kernels
+        draws = self._draw(k.step_draws + k.reset_draws)
+        step_draws = None if k.step_draws == 0 else draws[: k.step_draws]
+        new_st, out = self._kernel("step")(self._st, action, step_draws)
+        ok = out.pop("action_ok", None)
+        if ok is not None:
+            # raises RuntimeError here on CPU, asynchronously (device assert) on CUDA; state is unchanged on CPU
+            torch._assert_async(ok, "action contains NaN or inf (set nonfinite_actions='zero' to sanitise)")
+        self._st = new_st
+        self._pending_reset_draws = None if k.reset_draws == 0 else draws[k.step_draws:]
+        return out
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        out = self._run_step(self._checked_action(tensordict))
+        return self._output_td(out, reward=True)
+
+    _INFO_KEYS = ("position", "goal", "distance", "goal_reached", "reward_terms", "episode_reward_terms",
+                  "episode_length")
+
+    def _output_td(self, out: dict, reward: bool = False) -> TensorDictBase:
+        bs, dev = self.batch_size, self.device
+        d = {"observation": out["observation"], "done": out["done"], "terminated": out["terminated"],
+             "truncated": out["truncated"]}
+        if reward:
+            d["reward"] = out["reward"]
+        if self.config.report_info:
+            d["info"] = TensorDict({k: out[k] for k in self._INFO_KEYS}, batch_size=bs, device=dev)
+        return TensorDict(d, batch_size=bs, device=dev)
+
+    # ------------------------------------------------------------------ fused step + partial reset
+    def _fast_path_ok(self, tensordict: TensorDictBase) -> bool:
+        cls = type(self)
+        return (
+            self._fast_path
+            and cls._step is PointToPointEnv._step
+            and cls._reset is PointToPointEnv._reset
+            and type(tensordict) is TensorDict
+            and tensordict.device == self.device
+            and tensordict.batch_size == self.batch_size
+            and "_step" not in tensordict.keys()
+            and "next" not in tensordict.keys()
+            and self._post_step_mdp_hooks is None
+            and not self.__dict__.get("_torchrl_native_autoreset", False)
+            and not self.run_type_checks
         )
-        if fx.motor_time_constant > 0:
-            # first-order lag per physics substep: applied += (1 - e^(-dt/T)) (commanded - applied)
-            alpha = 1.0 - math.exp(-cfg.physics_dt / fx.motor_time_constant)
-            for _ in range(cfg.decimation):
-                self.motor_wrench = self.motor_wrench + alpha * (wrench - self.motor_wrench)
-                force, torque = self._split(self.motor_wrench)
-                state = self._physics(state, force, torque, substeps=1, **common)
-        else:
-            force, torque = self._split(wrench)
-            state = self._physics(state, force, torque, substeps=cfg.decimation, **common)
-        self.position, self.orientation, self.linear_velocity, self.angular_velocity = state
-        self.step_count = self.step_count + 1
-        return self._post_step()
 
-    @staticmethod
-    def _split(wrench: torch.Tensor):
-        zeros = torch.zeros_like(wrench[:, :2])
-        return torch.cat((zeros, wrench[:, :1]), -1), wrench[:, 1:]
-
-    def _distance(self) -> torch.Tensor:
-        return torch.linalg.vector_norm(self.goal - self.position, dim=-1, keepdim=True)
-
-    def _post_step(self) -> TensorDictBase:
-        cfg, rw = self.config, self.config.reward
-        obs = self.observe()
-        lin_vel_b, ang_vel_b = obs[:, 0:3], obs[:, 3:6]
-        distance = self._distance()
-        speed_sq = (lin_vel_b * lin_vel_b).sum(-1, keepdim=True)
-        reached = (distance < rw.goal_radius) & (speed_sq < rw.goal_speed**2)
-        terms = self.step_dt * torch.cat(
-            (
-                rw.lin_vel * speed_sq,
-                rw.ang_vel * (ang_vel_b * ang_vel_b).sum(-1, keepdim=True),
-                rw.distance * (1.0 - torch.tanh(distance / rw.distance_scale)),
-                rw.goal_bonus * reached.to(self.dtype),
-            ),
-            dim=-1,
-        )
-        reward = terms.sum(-1, keepdim=True)
-        self.episode_reward_terms = self.episode_reward_terms + terms
-        z = self.position[:, 2:3]
-        terminated = (z < cfg.min_height) | (z > cfg.max_height)
-        truncated = (self.step_count >= self.max_episode_steps).unsqueeze(-1) & ~terminated
-        out = {
-            "observation": obs,
-            "reward": reward,
-            "done": terminated | truncated,
-            "terminated": terminated,
-            "truncated": truncated,
-        }
-        if cfg.report_info:
-            out["info"] = self._info(distance, reached, terms)
-        self._maybe_shift_goal(reached)
-        return TensorDict(out, batch_size=self.batch_size, device=self.device)
-
-    def _maybe_shift_goal(self, reached: torch.Tensor) -> None:
-        cfg = self.config
-        shift = None
-        if cfg.goal_shift_interval_s > 0:
-            every = max(1, int(round(cfg.goal_shift_interval_s / self.step_dt)))
-            shift = (self.step_count % every == 0).unsqueeze(-1)
-        if cfg.waypoints:
-            shift = reached if shift is None else shift | reached
-        if shift is None:
-            return
-        yaw = torch.zeros(self.num_envs, dtype=self.dtype, device=self.device)
-        new_goal = self._sample_goal(self.position, yaw, self.num_envs)
-        self.goal = torch.where(shift, new_goal, self.goal)
-
-    def _info(self, distance, reached, terms) -> dict:
-        return {
-            "position": self.position,
-            "goal": self.goal,
-            "distance": distance,
-            "goal_reached": reached,
-            "reward_terms": terms,
-            "episode_reward_terms": self.episode_reward_terms,
-            "episode_length": self.step_count.unsqueeze(-1),
-        }
+    def _step_and_maybe_reset(self, tensordict: TensorDictBase) -> tuple[TensorDictBase, TensorDictBase]:
+        """:meth:`EnvBase.step_and_maybe_reset` without its generic overhead: one step kernel, one reset
+        kernel on the done envs (``torch.where``, no host sync), two TensorDicts. Returns exactly what the
+        generic implementation returns (tested); falls back to it when :meth:`_fast_path_ok` is false."""
+        if not self._fast_path_ok(tensordict):
+            return super()._step_and_maybe_reset(tensordict)
+        out = self._run_step(self._checked_action(tensordict))
+        draws, self._pending_reset_draws = self._pending_reset_draws, None
+        if self._first_reset:  # never reset yet: the episodes that just ended restart unstaggered
+            self._first_reset = False
+        self._st, root_out = self._kernel("reset")(self._st, out["done"].view(self.num_envs), draws, None, out)
+        tensordict.set("next", self._output_td(out, reward=True))
+        root = self._step_mdp(tensordict)
+        root.update(self._output_td(root_out))
+        return tensordict, root

@@ -1,0 +1,403 @@
+"""Pure tensor kernels behind :class:`~torchquad.envs.PointToPointEnv`.
+
+Two functions, built once per config by :func:`make_kernels` (every option is a Python constant baked into
+them, so ``torch.compile(..., dynamic=False)`` specialises and fuses each into a handful of vectorised
+loops):
+
+* ``step(st, action, draws)``: clamp → actuator effects → wrench → ``decimation`` physics substeps →
+  observation → reward terms → dones → goal shifts, for all ``N`` envs at once.
+* ``reset(st, mask, draws, start_count, prev)``: draw a new episode for the envs in ``mask`` and blend it
+  into the state with ``torch.where`` (no boolean indexing, no host sync). With ``prev`` (the outputs of
+  ``step``) it also blends the root outputs of ``step_and_maybe_reset`` exactly as TorchRL's generic
+  ``_update_during_reset`` would.
+
+State ``st`` is a dict of structure-of-arrays tensors (components in rows, envs in columns):
+``state [13, N]`` (p, q (w,x,y,z), v world, ω body), ``goal [3, N]``, ``count [N]`` (int64),
+``ep [4, N]`` (running reward-term sums), and, only when the effect is on, ``mass_scale``,
+``inertia_scale``, ``ttw``, ``moment``, ``bias`` (``[N]``), ``wind_mean``, ``wind_gust`` (``[3, N]``),
+``motor`` (``[4, N]``, the lagged (F, τ) wrench), ``fault_step``, ``fault_rotor`` (``[N]``, int64).
+
+Randomness never comes from inside a kernel: the env draws one ``torch.rand([K, N])`` block per call from
+its own generator and the kernel consumes its rows in a fixed order (normals by Box–Muller), so results
+depend only on the seed and compiled and eager kernels consume identical numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import torch
+
+from .. import dynamics
+from .config import PointToPointConfig
+
+__all__ = ["Kernels", "make_kernels", "observation_components"]
+
+
+class _Draws:
+    """Sequential reader of the rows of a ``[K, N]`` block of U[0, 1) draws."""
+
+    def __init__(self, block: torch.Tensor | None):
+        self.block = block
+        self.size = 0 if block is None else block.shape[0]
+        self.i = 0
+
+    def uniform(self, k: int) -> list:
+        rows = [self.block[self.i + j] for j in range(k)]
+        self.i += k
+        return rows
+
+    def normal(self, k: int) -> list:
+        """``k`` standard normals from ``2·ceil(k/2)`` rows (Box–Muller, both branches)."""
+        out = []
+        for _ in range((k + 1) // 2):
+            u1, u2 = self.uniform(2)
+            r = torch.sqrt(-2.0 * torch.log1p(-u1))  # 1 - u1 in (0, 1]: finite, |z| <= 5.8
+            theta = (2.0 * math.pi) * u2
+            out += [r * torch.cos(theta), r * torch.sin(theta)]
+        return out[:k]
+
+    def done(self) -> None:
+        assert self.i == self.size, f"kernel consumed {self.i} draw rows, block has {self.size}"
+
+
+def _n_normal_rows(k: int) -> int:
+    return 2 * ((k + 1) // 2)
+
+
+def _lerp(lo: float, hi: float, u):
+    return lo + (hi - lo) * u
+
+
+def _cos_sin(x):
+    if isinstance(x, (int, float)):
+        return math.cos(x), math.sin(x)
+    return torch.cos(x), torch.sin(x)
+
+
+def _quat_from_euler(roll, pitch, yaw):
+    """Components of :func:`torchquad.frames.quat_from_euler_xyz` (floats or tensors)."""
+    cr, sr = _cos_sin(0.5 * roll)
+    cp, sp = _cos_sin(0.5 * pitch)
+    cy, sy = _cos_sin(0.5 * yaw)
+    return (
+        cy * cr * cp + sy * sr * sp,
+        cy * sr * cp - sy * cr * sp,
+        cy * cr * sp + sy * sr * cp,
+        sy * cr * cp - cy * sr * sp,
+    )
+
+
+def observation_components(p, q, v, w, goal):
+    """The 12 observation components (each ``[N]``): ``R(q)ᵀ v | ω | R(q)ᵀ (0,0,-1) | R(q)ᵀ (goal - p)``.
+
+    Also returns the world-frame offset to the goal (3 components) used by the reward.
+    """
+    r = dynamics.rotation_components(*q)
+
+    def inv(x, y, z):
+        return (r[0] * x + r[3] * y + r[6] * z, r[1] * x + r[4] * y + r[7] * z, r[2] * x + r[5] * y + r[8] * z)
+
+    d = (goal[0] - p[0], goal[1] - p[1], goal[2] - p[2])
+    obs = (*inv(*v), *w, -r[6], -r[7], -r[8], *inv(*d))
+    return obs, d
+
+
+@dataclass(frozen=True)
+class Kernels:
+    step: Callable
+    reset: Callable
+    commanded_wrench: Callable
+    step_draws: int  # rows of U[0,1) consumed by one step
+    reset_draws: int  # rows consumed by one reset
+    state_keys: tuple  # keys of the state dict
+
+
+def make_kernels(cfg: PointToPointConfig, mixer: torch.Tensor, mixer_inv: torch.Tensor) -> Kernels:
+    """Build the step and reset kernels of a config (see module docstring)."""
+    fx = cfg.effects
+    rw = cfg.reward
+    af = cfg.airframe
+    phys = dynamics.physics_constants(
+        af, cfg.physics_dt, cfg.integrator, drag=fx.drag, gravity=cfg.gravity,
+        max_angular_speed=cfg.max_angular_speed, angular_damping=cfg.angular_damping,
+    )
+    step_dt = cfg.step_dt
+    max_steps = cfg.max_episode_steps
+    nominal_mass = float(af.mass)
+    gravity = float(cfg.gravity)
+    body_rand = fx.randomizes_body
+    ttw_rand = fx.thrust_to_weight_range != (1.0, 1.0)
+    moment_rand = fx.moment_scale_range != (1.0, 1.0)
+    bias_on = fx.thrust_bias_range != (1.0, 1.0)
+    noise_on = fx.thrust_noise_std > 0
+    wind_on = fx.wind_enabled
+    wind_decay = math.exp(-step_dt / fx.wind_gust_tau)
+    wind_kick = fx.wind_gust_std * math.sqrt(1.0 - wind_decay * wind_decay)
+    lag_alpha = 1.0 - math.exp(-cfg.physics_dt / fx.motor_time_constant) if fx.motor_time_constant > 0 else 0.0
+    failure_on = fx.rotor_failure_prob > 0
+    num_rotors = af.num_rotors
+    mix = [[float(x) for x in row] for row in mixer.double().tolist()]  # [4][R]
+    mix_inv = [[float(x) for x in row] for row in mixer_inv.double().tolist()]  # [R][4]
+    shift_every = max(1, int(round(cfg.goal_shift_interval_s / step_dt))) if cfg.goal_shift_interval_s > 0 else 0
+    shifts = shift_every > 0 or cfg.waypoints
+    # Rejection sampling of goals: ``tries`` vectorised candidates, the first far-enough one wins.
+    tries = 8 if cfg.min_start_goal_distance > 0 else 1
+    min_d2 = cfg.min_start_goal_distance ** 2
+    random_start = cfg.start_mode == "random"
+    yaw_lo, yaw_hi = cfg.start_yaw_range
+    random_yaw = yaw_lo != yaw_hi
+    tilt_on = cfg.start_tilt_max > 0
+    lin_std, ang_std = cfg.start_lin_vel_std, cfg.start_ang_vel_std
+    zero_bad_actions = cfg.nonfinite_actions == "zero"
+    report_info = cfg.report_info
+
+    keys = ["state", "goal", "count", "ep"]
+    if body_rand:
+        keys += ["mass_scale", "inertia_scale"]
+    if ttw_rand:
+        keys.append("ttw")
+    if moment_rand:
+        keys.append("moment")
+    if bias_on:
+        keys.append("bias")
+    if wind_on:
+        keys += ["wind_mean", "wind_gust"]
+    if lag_alpha > 0:
+        keys.append("motor")
+    if failure_on:
+        keys += ["fault_step", "fault_rotor"]
+
+    n_step_normals = int(noise_on) + 3 * int(wind_on)
+    step_draws = _n_normal_rows(n_step_normals) + (3 * tries if shifts else 0)
+    n_reset_normals = 3 * int(lin_std > 0) + 3 * int(ang_std > 0) + 3 * int(wind_on)
+    reset_draws = (
+        3 * int(random_start) + int(random_yaw) + 2 * int(tilt_on) + 3 * tries + _n_normal_rows(n_reset_normals)
+        + 2 * int(body_rand) + int(ttw_rand) + int(moment_rand) + int(bias_on)
+        + int(wind_on and fx.wind_random_direction) + 3 * int(failure_on)
+    )
+
+    def sample_goal(ref, yaw, dr: _Draws):
+        """Goal components for all envs: ``tries`` candidates, first one at least ``min_d`` from ``ref``."""
+        cands = []
+        for _ in range(tries):
+            if cfg.goal_mode == "world":
+                u = dr.uniform(3)
+                rng = (cfg.goal_x_range, cfg.goal_y_range, cfg.goal_z_range)
+                cands.append([_lerp(lo, hi, ui) for (lo, hi), ui in zip(rng, u)])
+            else:
+                u = dr.uniform(3)
+                rng = (cfg.goal_offset_x_range, cfg.goal_offset_y_range, cfg.goal_offset_z_range)
+                ox, oy, oz = (_lerp(lo, hi, ui) for (lo, hi), ui in zip(rng, u))
+                c, s = _cos_sin(yaw)
+                gz = (ref[2] + oz).clamp(cfg.min_height + 0.2, cfg.max_height - 0.2)
+                cands.append([ref[0] + (c * ox - s * oy), ref[1] + (s * ox + c * oy), gz])
+        goal = cands[-1]
+        for cand in reversed(cands[:-1]):
+            d2 = sum((ci - ri) * (ci - ri) for ci, ri in zip(cand, ref))
+            ok = d2 >= min_d2
+            goal = [torch.where(ok, ci, gi) for ci, gi in zip(cand, goal)]
+        return goal
+
+    def stack_nk(comps, like):
+        return torch.stack([c if isinstance(c, torch.Tensor) else torch.full_like(like, c) for c in comps], dim=-1)
+
+    # ------------------------------------------------------------------------------------ step
+    def commanded_wrench(st: dict, action: torch.Tensor, noise):
+        """``(thrust [N], [τx, τy, τz])`` from a clamped ``[N, 4]`` action, before the motor lag.
+
+        ``noise``: ``[N]`` standard normals for the thrust noise (``None`` when it is off).
+        """
+        a0, a1, a2, a3 = action.unbind(-1)
+        ttw = st["ttw"] if ttw_rand else af.thrust_to_weight
+        ms = st["moment"] if moment_rand else af.moment_scale
+        thrust = ttw * (nominal_mass * gravity) * ((a0 + 1.0) * 0.5)
+        torque = [ms * a1, ms * a2, ms * a3]
+        if bias_on:
+            thrust = thrust * st["bias"]
+        if noise_on:
+            thrust = thrust * (1.0 + fx.thrust_noise_std * noise).clamp_min(0.0)
+        if failure_on:
+            # allocate the wrench to rotors (pseudo-inverse mixer), weaken the failed rotor, mix back
+            fault_step, fault_rotor = st["fault_step"], st["fault_rotor"]
+            failed = (fault_step >= 0) & (st["count"] >= fault_step)
+            wrench = [thrust, *torque]
+            rotor = []
+            for r in range(num_rotors):
+                f = sum(mix_inv[r][j] * wrench[j] for j in range(4))
+                scale = torch.where(failed & (fault_rotor == r), fx.rotor_failure_thrust, 1.0)
+                rotor.append(f * scale)
+            wrench = [sum(mix[i][r] * rotor[r] for r in range(num_rotors)) for i in range(4)]
+            thrust, torque = wrench[0], wrench[1:]
+        return thrust, torque
+
+    def step(st: dict, action: torch.Tensor, draws: torch.Tensor | None):
+        dr = _Draws(draws)
+        out = {}
+        finite = torch.isfinite(action)
+        if zero_bad_actions:
+            action = torch.where(finite, action, 0.0)
+        else:
+            out["action_ok"] = finite.all()
+        normals = dr.normal(n_step_normals) if n_step_normals else []
+        thrust, torque = commanded_wrench(st, action.clamp(-1.0, 1.0), normals.pop(0) if noise_on else None)
+        count = st["count"]
+        new = dict(st)
+        wind = None
+        if wind_on:
+            gust = [wind_decay * g + wind_kick * n for g, n in zip(st["wind_gust"].unbind(0), normals[:3])]
+            new["wind_gust"] = torch.stack(gust, 0)
+            wind = [m + g for m, g in zip(st["wind_mean"].unbind(0), gust)]
+        ms_scale = st["mass_scale"] if body_rand else None
+        in_scale = st["inertia_scale"] if body_rand else None
+        s = tuple(st["state"].unbind(0))
+        if lag_alpha > 0:
+            # first-order lag per physics substep: applied += (1 - e^(-dt/T)) (commanded - applied)
+            applied = list(st["motor"].unbind(0))
+            cmd = [thrust, *torque]
+            for _ in range(cfg.decimation):
+                applied = [m + lag_alpha * (c - m) for m, c in zip(applied, cmd)]
+                s = dynamics.step_components(s, applied[0], applied[1:], phys, ms_scale, in_scale, wind)
+            new["motor"] = torch.stack(applied, 0)
+        else:
+            for _ in range(cfg.decimation):
+                s = dynamics.step_components(s, thrust, torque, phys, ms_scale, in_scale, wind)
+        count = count + 1
+        p, q, v, w = s[0:3], s[3:7], s[7:10], s[10:13]
+        goal = st["goal"].unbind(0)
+        obs, d = observation_components(p, q, v, w, goal)
+        distance = torch.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+        speed_sq = obs[0] * obs[0] + obs[1] * obs[1] + obs[2] * obs[2]
+        ang_sq = obs[3] * obs[3] + obs[4] * obs[4] + obs[5] * obs[5]
+        reached = (distance < rw.goal_radius) & (speed_sq < rw.goal_speed ** 2)
+        terms = [
+            (step_dt * rw.lin_vel) * speed_sq,
+            (step_dt * rw.ang_vel) * ang_sq,
+            (step_dt * rw.distance) * (1.0 - torch.tanh(distance * (1.0 / rw.distance_scale))),
+            torch.where(reached, step_dt * rw.goal_bonus, 0.0),
+        ]
+        reward = terms[0] + terms[1] + terms[2] + terms[3]
+        ep = [e + t for e, t in zip(st["ep"].unbind(0), terms)]
+        terminated = (p[2] < cfg.min_height) | (p[2] > cfg.max_height)
+        truncated = (count >= max_steps) & ~terminated
+        new_goal = goal
+        if shifts:
+            shift = None
+            if shift_every:
+                shift = count % shift_every == 0
+            if cfg.waypoints:
+                shift = reached if shift is None else shift | reached
+            cand = sample_goal(p, 0.0, dr)
+            new_goal = [torch.where(shift, c, g) for c, g in zip(cand, goal)]
+        dr.done()
+        new.update(state=torch.stack(s, 0), goal=torch.stack(new_goal, 0), count=count, ep=torch.stack(ep, 0))
+        out.update(
+            observation=torch.stack(obs, -1),
+            reward=reward.unsqueeze(-1),
+            terminated=terminated.unsqueeze(-1),
+            truncated=truncated.unsqueeze(-1),
+            done=(terminated | truncated).unsqueeze(-1),
+        )
+        if report_info:
+            out.update(
+                position=torch.stack(p, -1),
+                goal=torch.stack(goal, -1),  # the goal this step was rewarded against
+                distance=distance.unsqueeze(-1),
+                goal_reached=reached.unsqueeze(-1),
+                reward_terms=torch.stack(terms, -1),
+                episode_reward_terms=torch.stack(ep, -1),
+                episode_length=count.unsqueeze(-1),
+            )
+        return new, out
+
+    # ------------------------------------------------------------------------------------ reset
+    def reset(st: dict, mask: torch.Tensor, draws: torch.Tensor | None, start_count: torch.Tensor | None,
+              prev: dict | None):
+        dr = _Draws(draws)
+        m = mask
+        if random_start:
+            rng = (cfg.start_x_range, cfg.start_y_range, cfg.start_z_range)
+            start = [_lerp(lo, hi, u) for (lo, hi), u in zip(rng, dr.uniform(3))]
+        else:
+            start = [float(c) for c in cfg.fixed_start]
+        yaw = _lerp(yaw_lo, yaw_hi, dr.uniform(1)[0]) if random_yaw else float(yaw_lo)
+        if tilt_on:
+            u_phi, u_tilt = dr.uniform(2)
+            phi, tilt = (2.0 * math.pi) * u_phi, cfg.start_tilt_max * u_tilt
+            roll, pitch = tilt * torch.cos(phi), tilt * torch.sin(phi)
+        else:
+            roll = pitch = 0.0
+        quat = _quat_from_euler(roll, pitch, yaw)
+        goal_new = sample_goal(start, yaw, dr)
+        normals = dr.normal(n_reset_normals) if n_reset_normals else []
+        lin = [lin_std * normals.pop(0) for _ in range(3)] if lin_std > 0 else [0.0] * 3
+        ang = [ang_std * normals.pop(0) for _ in range(3)] if ang_std > 0 else [0.0] * 3
+        old = st["state"].unbind(0)
+        fresh = (*start, *quat, *lin, *ang)
+        state = [torch.where(m, f, o) for f, o in zip(fresh, old)]
+        goal = [torch.where(m, g, o) for g, o in zip(goal_new, st["goal"].unbind(0))]
+        count = torch.where(m, 0 if start_count is None else start_count, st["count"])
+        ep = torch.where(m, 0.0, st["ep"])
+        new = dict(st)
+        new.update(state=torch.stack(state, 0), goal=torch.stack(goal, 0), count=count, ep=ep)
+        if body_rand:
+            new["mass_scale"] = torch.where(m, _lerp(*fx.mass_range, dr.uniform(1)[0]), st["mass_scale"])
+            new["inertia_scale"] = torch.where(m, _lerp(*fx.inertia_range, dr.uniform(1)[0]), st["inertia_scale"])
+        if ttw_rand:
+            new["ttw"] = torch.where(m, af.thrust_to_weight * _lerp(*fx.thrust_to_weight_range, dr.uniform(1)[0]),
+                                     st["ttw"])
+        if moment_rand:
+            new["moment"] = torch.where(m, af.moment_scale * _lerp(*fx.moment_scale_range, dr.uniform(1)[0]),
+                                        st["moment"])
+        if bias_on:
+            new["bias"] = torch.where(m, _lerp(*fx.thrust_bias_range, dr.uniform(1)[0]), st["bias"])
+        if wind_on:
+            mx, my, mz = (float(c) for c in fx.wind_mean)
+            if fx.wind_random_direction:
+                psi = (2.0 * math.pi) * dr.uniform(1)[0]
+                c, s_ = torch.cos(psi), torch.sin(psi)
+                mean = (c * mx - s_ * my, s_ * mx + c * my, mz)
+            else:
+                mean = (mx, my, mz)
+            new["wind_mean"] = torch.stack([torch.where(m, a, o) for a, o in zip(mean, st["wind_mean"].unbind(0))], 0)
+            # start the OU gust in its stationary law
+            gust = [fx.wind_gust_std * normals.pop(0) for _ in range(3)]
+            new["wind_gust"] = torch.stack([torch.where(m, a, o) for a, o in zip(gust, st["wind_gust"].unbind(0))], 0)
+        if lag_alpha > 0:
+            hover = nominal_mass * gravity * (new["mass_scale"] if body_rand else 1.0)
+            old_motor = st["motor"].unbind(0)
+            new["motor"] = torch.stack([torch.where(m, hover, old_motor[0])]
+                                       + [torch.where(m, 0.0, o) for o in old_motor[1:]], 0)
+        if failure_on:
+            u_fail, u_at, u_rotor = dr.uniform(3)
+            at = (u_at * max_steps).floor().to(torch.int64).clamp_max(max_steps - 1)
+            rotor = (u_rotor * num_rotors).floor().to(torch.int64).clamp_max(num_rotors - 1)
+            fault = torch.where(u_fail < fx.rotor_failure_prob, at, -1)
+            new["fault_step"] = torch.where(m, fault, st["fault_step"])
+            new["fault_rotor"] = torch.where(m, rotor, st["fault_rotor"])
+        dr.done()
+        p, q, v, w = state[0:3], state[3:7], state[7:10], state[10:13]
+        obs, d = observation_components(p, q, v, w, goal)
+        obs = torch.stack(obs, -1)
+        m1 = m.unsqueeze(-1)
+        zeros = torch.zeros_like(m1)
+        out = {"observation": obs if prev is None else torch.where(m1, obs, prev["observation"]),
+               "done": zeros, "terminated": zeros.clone(), "truncated": zeros.clone()}
+        if report_info:
+            distance = torch.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).unsqueeze(-1)
+            goal_nk = torch.stack(goal, -1)
+            out.update(position=torch.stack(p, -1), episode_reward_terms=ep.T.contiguous(),
+                       episode_length=count.unsqueeze(-1))
+            if prev is None:
+                out.update(goal=goal_nk, distance=distance, goal_reached=zeros.clone(),
+                           reward_terms=torch.zeros_like(ep.T))
+            else:
+                out.update(goal=torch.where(m1, goal_nk, prev["goal"]),
+                           distance=torch.where(m1, distance, prev["distance"]),
+                           goal_reached=prev["goal_reached"] & ~m1,
+                           reward_terms=torch.where(m1, 0.0, prev["reward_terms"]))
+        return new, out
+
+    return Kernels(step=step, reset=reset, commanded_wrench=commanded_wrench, step_draws=step_draws, reset_draws=reset_draws, state_keys=tuple(keys))
