@@ -271,10 +271,11 @@ def write_json(obj, path: str | Path) -> Path:
 
 
 def _fmt(x, digits: int = 3) -> str:
+    """``digits`` significant digits (so millimetre-level numbers stay visible)."""
     if x is None:
         return "–"
     if isinstance(x, float):
-        return f"{x:.{digits}f}"
+        return f"{x:#.{digits}g}"
     return str(x)
 
 
@@ -297,18 +298,18 @@ def format_markdown(results: dict) -> str:
     row("reach rate (ever)", lambda m: _pct(m["reach_rate"]))
     row("crash rate", lambda m: _pct(m["crash_rate"]))
     row("time-out rate", lambda m: _pct(m["timeout_rate"]))
-    row("time to reach, median (s)", lambda m: _fmt(m["time_to_reach_s"]["median"], 2))
+    row("time to reach, median (s)", lambda m: _fmt(m["time_to_reach_s"]["median"]))
     row("final distance, median (m)", lambda m: _fmt(m["final_distance_m"]["median"]))
     row("final distance, p95 (m)", lambda m: _fmt(m["final_distance_m"]["p95"]))
     row("overshoot, mean / median / p95 (m)", lambda m: " / ".join(
         _fmt(m["overshoot_m"][k]) for k in ("mean", "median", "p95")))
-    row("hover drift RMS, median (m)", lambda m: _fmt(m["hover_drift_m"]["median"], 4))
+    row("hover drift RMS, median (m)", lambda m: _fmt(m["hover_drift_m"]["median"]))
     row("steady-state offset, median (m)", lambda m: _fmt(m["steady_state_offset_m"]["median"]))
     row("steady-state body offset, mean (m)", lambda m: "–" if m["steady_state_body_offset_m"]["mean"] is None
-        else "(" + ", ".join(f"{v:+.3f}" for v in m["steady_state_body_offset_m"]["mean"]) + ")")
-    row("path efficiency, median", lambda m: _fmt(m["path_efficiency"]["median"]))
-    row("path efficiency, p95", lambda m: _fmt(m["path_efficiency"]["p95"]))
-    row("smoothness ‖Δa‖ per step, mean", lambda m: _fmt(m["smoothness"]["mean"], 4))
+        else "(" + ", ".join(f"{v:+.2g}" for v in m["steady_state_body_offset_m"]["mean"]) + ")")
+    row("path efficiency, median", lambda m: _fmt(m["path_efficiency"]["median"], 4))
+    row("path efficiency, p95", lambda m: _fmt(m["path_efficiency"]["p95"], 4))
+    row("smoothness ‖Δa‖ per step, mean", lambda m: _fmt(m["smoothness"]["mean"]))
     text = head + "\n".join(rows) + "\n"
 
     terms = list(ms[settings[0]]["reward_terms"])
