@@ -15,6 +15,7 @@ from tensordict import TensorDict
 from torchquad import dynamics
 from torchquad.airframe import crazyflie2
 from torchquad.envs import EffectsConfig, PointToPointConfig, PointToPointEnv
+from torchquad.frames import quat_apply_inverse
 
 AF = crazyflie2()
 M, G = AF.mass, 9.81
@@ -106,8 +107,7 @@ def test_default_config_reproduces_clean_dynamics_bit_for_bit():
                                         integrator=cfg.integrator, gravity=cfg.gravity,
                                         max_angular_speed=cfg.max_angular_speed,
                                         angular_damping=cfg.angular_damping)
-        obs_ref = torch.cat((dynamics._rotate_inverse(ref.orientation, ref.linear_velocity), ref.angular_velocity),
-                            -1)
+        obs_ref = torch.cat((quat_apply_inverse(ref.orientation, ref.linear_velocity), ref.angular_velocity), -1)
         torch.testing.assert_close(out_a["next", "observation"][:, :6], obs_ref, rtol=1e-6, atol=1e-6)
         torch.testing.assert_close(out_a["next", "info", "position"], ref.position, rtol=1e-6, atol=1e-6)
 
@@ -383,8 +383,8 @@ def _observation_is_current(env, out) -> bool:
     return torch.allclose(out["next", "observation"], env.observe(), atol=1e-6)
 
 
-@pytest.mark.xfail(strict=True, reason="env bug: PointToPointEnv._post_step computes the returned observation "
-                   "before _maybe_shift_goal, so the step that moves the goal returns the old goal")
+@pytest.mark.xfail(strict=True, reason="env bug: the step kernel (_step_kernel.make_kernels.step) returns the "
+                   "observation computed with the old goal after it moved the goal, so it lags env.observe()")
 def test_observation_after_goal_shift_shows_the_new_goal():
     n = 4
     env = make_env(n, goal_shift_interval_s=0.04)  # every 2 steps

@@ -21,8 +21,8 @@ __all__ = ["ActionDelay", "ObservationDelay", "seed_hover_action"]
 
 def seed_hover_action(thrust_to_weight: float | None = None) -> torch.Tensor:
     """The seed interface's hover action ``(2 / thrust_to_weight - 1, 0, 0, 0)`` (Crazyflie 2.x: TWR 1.9)."""
-    twr = crazyflie2().thrust_to_weight if thrust_to_weight is None else float(thrust_to_weight)
-    return torch.tensor([2.0 / twr - 1.0, 0.0, 0.0, 0.0])
+    airframe = crazyflie2() if thrust_to_weight is None else crazyflie2(thrust_to_weight=float(thrust_to_weight))
+    return torch.tensor([airframe.hover_action, 0.0, 0.0, 0.0])
 
 
 def _check_delay(delay) -> int:
@@ -35,10 +35,12 @@ class _FifoTransform(Transform):
     """Shared reset-mask logic of the delay transforms."""
 
     def _reset_key(self):
-        parent = self.parent
-        if parent is not None and len(parent.reset_keys) == 1:
-            return parent.reset_keys[0]
-        return "_reset"
+        key = self.__dict__.get("_cached_reset_key")
+        if key is None:
+            parent = self.parent
+            key = parent.reset_keys[0] if parent is not None and len(parent.reset_keys) == 1 else "_reset"
+            self.__dict__["_cached_reset_key"] = key
+        return key
 
     def _reset_mask(self, tensordict: TensorDictBase | None, batch_size: torch.Size, device) -> torch.Tensor | None:
         """``[*batch]`` bool mask of the rows to re-initialise, or ``None`` for "all rows"."""
@@ -51,7 +53,8 @@ class _FifoTransform(Transform):
         return reset.reshape(batch_size)
 
     @staticmethod
-    def _refill(fifo: torch.Tensor | None, fresh: torch.Tensor, mask: torch.Tensor | None, time_dim: int) -> torch.Tensor:
+    def _refill(fifo: torch.Tensor | None, fresh: torch.Tensor, mask: torch.Tensor | None,
+                time_dim: int) -> torch.Tensor:
         """``fresh`` ``[*batch, k, ...]`` where ``mask`` is set (or everywhere), ``fifo`` elsewhere."""
         if mask is None or fifo is None or fifo.shape != fresh.shape or fifo.device != fresh.device \
                 or fifo.dtype != fresh.dtype:
@@ -86,26 +89,31 @@ class ActionDelay(_FifoTransform):
         self.register_buffer("initial_action", init, persistent=False)
         self.action_key = action_key
         self._fifo: torch.Tensor | None = None  # [*batch, delay, A], oldest first
+        self._action_meta = None  # (dtype, device) of the env's action, read at the first reset
 
     def _fresh(self, batch_size: torch.Size, device, dtype) -> torch.Tensor:
-        init = self.initial_action.to(device=device, dtype=dtype)
+        if self.initial_action.device != torch.device(device) or self.initial_action.dtype != dtype:
+            # move once and keep it there: a host-to-device copy on every reset would synchronise
+            self.initial_action = self.initial_action.to(device=device, dtype=dtype)
+        init = self.initial_action
         return init.expand(*batch_size, self.delay, init.shape[0])
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
         if self.delay == 0:
             return tensordict_reset
+        if self._action_meta is None:  # once: validate against the env's action spec
+            dtype, spec_device = torch.float32, None
+            parent = self.parent
+            if parent is not None:
+                spec = parent.full_action_spec[self.action_key]
+                if spec.shape[-1] != self.initial_action.shape[0]:
+                    raise ValueError(f"initial_action has {self.initial_action.shape[0]} values but the env's "
+                                     f"{self.action_key!r} has {spec.shape[-1]}")
+                dtype, spec_device = spec.dtype, spec.device
+            self._action_meta = (dtype, spec_device)
+        dtype, spec_device = self._action_meta
         batch_size = tensordict_reset.batch_size
-        device = tensordict_reset.device
-        dtype = torch.float32
-        parent = self.parent
-        if parent is not None:
-            spec = parent.full_action_spec[self.action_key]
-            device = spec.device if device is None else device
-            dtype = spec.dtype
-            if spec.shape[-1] != self.initial_action.shape[0]:
-                raise ValueError(f"initial_action has {self.initial_action.shape[0]} values but the env's "
-                                 f"{self.action_key!r} has {spec.shape[-1]}")
-        device = self.initial_action.device if device is None else device
+        device = tensordict_reset.device or spec_device or self.initial_action.device
         mask = self._reset_mask(tensordict, batch_size, device)
         self._fifo = self._refill(self._fifo, self._fresh(batch_size, device, dtype), mask, len(batch_size))
         return tensordict_reset

@@ -102,7 +102,8 @@ class ObservationNoise(Transform):
             self.std = self.std.to(device=obs.device, dtype=obs.dtype)  # follow the data's device, once
         std = self.std
         if obs.shape[-1] != std.shape[-1]:
-            raise ValueError(f"ObservationNoise has {std.shape[-1]} stds but the observation has {obs.shape[-1]} values")
+            raise ValueError(f"ObservationNoise has {std.shape[-1]} stds but the observation has "
+                             f"{obs.shape[-1]} values")
         noise = torch.randn(obs.shape, generator=self._get_generator(obs.device), device=obs.device, dtype=obs.dtype)
         return obs + noise * std
 
