@@ -151,3 +151,44 @@ def test_a_killed_run_resumes_from_its_last_checkpoint(tmp_path):
     assert summary["resumed"] and summary["iterations"] == saved + 2
     iterations = [int(r["iteration"]) for r in _rows(run)]
     assert iterations == list(range(1, saved + 3))
+
+
+def test_final_evaluation_writes_report_and_figures(tmp_path):
+    run = tmp_path / "run"
+    summary = main(make_config(TINY[:-2] + ["eval.final=true", "eval.final_episodes=16", "checkpoint_interval=0",
+                                            "collector.max_iterations=2", f"run_dir={run}"]))
+    final = summary["final_eval"]
+    assert set(final["settings"]) == {"nominal", "random_orientation", "goals_behind_above"}
+    metrics = json.loads((run / "eval" / "metrics.json").read_text())
+    nominal = metrics["settings"]["nominal"]["metrics"]
+    assert nominal["num_episodes"] == 16
+    assert 0.0 <= nominal["success_rate"] <= 1.0 and 0.0 <= nominal["crash_rate"] <= 1.0
+    assert (run / "eval" / "table.md").read_text().count("|") > 10
+    pngs = sorted(p.name for p in (run / "eval").glob("*.png"))
+    assert "normalized_distance.png" in pngs and "training_reward.png" in pngs, pngs
+    assert all((run / "eval" / p).stat().st_size > 1000 for p in pngs)
+    assert json.loads((run / "summary.json").read_text())["iterations"] == 2
+
+
+def test_short_training_beats_a_random_policy(tmp_path):
+    """~20 s of PPO must clearly beat random actions on held-out episodes (return and crash rate)."""
+    from recipes.evaluate.metrics import summarize
+    from recipes.evaluate.rollout import rollout_episodes
+
+    cfg = make_config(["preset=fast", "env.num_envs=512", "collector.max_iterations=30", "threads=1",
+                       "logger.progress_bar=false", "logger.backend=", "eval.final=false",
+                       "checkpoint_interval=0", f"run_dir={tmp_path / 'run'}"])
+    main(cfg)
+    policy, _ = load_policy(tmp_path / "run")
+    generator = torch.Generator().manual_seed(0)
+
+    def random_policy(obs):
+        return torch.rand(obs.shape[0], 4, generator=generator) * 2 - 1
+
+    trained = summarize(rollout_episodes(cfg.env, policy, num_episodes=256, seed=123))
+    rand = summarize(rollout_episodes(cfg.env, random_policy, num_episodes=256, seed=123))
+    trained_return = trained["reward_terms"]["total"]["per_episode"]
+    rand_return = rand["reward_terms"]["total"]["per_episode"]
+    assert rand["crash_rate"] > 0.9
+    assert trained["crash_rate"] < rand["crash_rate"] - 0.5
+    assert trained_return > rand_return + 20.0, (trained_return, rand_return)

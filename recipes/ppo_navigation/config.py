@@ -53,6 +53,10 @@ class OptimConfig:
     lr: float = 5e-4
     schedule: str = "adaptive_kl"    # "adaptive_kl" | "constant" | "linear"
     desired_kl: float = 0.01
+    # > 0: anneal the adaptive-KL target geometrically from desired_kl to this value over the run
+    # (progress = the larger of frames / total_frames and train time / max_train_seconds). Smaller policy
+    # steps late in training stop the hover point from wandering between updates.
+    desired_kl_final: float = 0.0
     lr_min: float = 1e-5
     lr_max: float = 1e-2
     max_grad_norm: float = 1.0
@@ -127,7 +131,8 @@ def _fast() -> TrainConfig:
         env=PointToPointConfig(num_envs=1024, compile_physics=False),
         collector=CollectorConfig(steps_per_env=24, total_frames=8_000_000),
         loss=LossConfig(entropy_coeff=0.0),
-        model=ModelConfig(actor_hidden=(64, 64), critic_hidden=(64, 64), activation="elu"),
+        model=ModelConfig(actor_hidden=(64, 64), critic_hidden=(64, 64), activation="elu", init_std=0.3,
+                          normalize_observations=True),
         optim=OptimConfig(num_epochs=5, num_minibatches=4),
     )
 

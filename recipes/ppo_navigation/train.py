@@ -96,6 +96,17 @@ def _set_threads(cfg: TrainConfig) -> int:
     return threads
 
 
+def _desired_kl(cfg: TrainConfig, frames_done: int, total_frames: int, train_time: float) -> float:
+    """The adaptive-KL target for the coming update (annealed when ``optim.desired_kl_final > 0``)."""
+    o = cfg.optim
+    if o.desired_kl_final <= 0:
+        return o.desired_kl
+    progress = frames_done / max(total_frames, 1)
+    if cfg.collector.max_train_seconds > 0:
+        progress = max(progress, train_time / cfg.collector.max_train_seconds)
+    return o.desired_kl * (o.desired_kl_final / o.desired_kl) ** min(progress, 1.0)
+
+
 # ---------------------------------------------------------------- statistics
 def _gaussian_kl(loc0, scale0, loc1, scale1) -> torch.Tensor:
     """Mean KL(old || new) of diagonal Gaussians."""
@@ -252,6 +263,7 @@ def main(cfg: TrainConfig) -> dict:
             flat = data.reshape(-1)
             loss_sums = {"loss/objective": 0.0, "loss/critic": 0.0, "loss/entropy": 0.0}
             kl_sum, n_updates = 0.0, 0
+            desired_kl = _desired_kl(cfg, frames_done, total_frames, train_time)
             for _epoch in range(cfg.optim.num_epochs):
                 perm = torch.randperm(flat.shape[0], device=flat.device)
                 for k in range(cfg.optim.num_minibatches):
@@ -270,9 +282,9 @@ def main(cfg: TrainConfig) -> dict:
                     if cfg.optim.schedule == "adaptive_kl":
                         # rsl_rl's rule; one host sync per minibatch, outside the env step path
                         kl_value = float(kl)
-                        if kl_value > 2.0 * cfg.optim.desired_kl:
+                        if kl_value > 2.0 * desired_kl:
                             lr = max(cfg.optim.lr_min, lr / 1.5)
-                        elif 0.0 < kl_value < 0.5 * cfg.optim.desired_kl:
+                        elif 0.0 < kl_value < 0.5 * desired_kl:
                             lr = min(cfg.optim.lr_max, lr * 1.5)
                         for group in optimizer.param_groups:
                             group["lr"] = lr
@@ -297,7 +309,7 @@ def main(cfg: TrainConfig) -> dict:
             row = {"iteration": iteration, "frames": frames_done, "time/train_s": train_time,
                    "time/iteration_s": iter_time, "fps": frames_per_batch / iter_time,
                    "collect_fps": frames_per_batch / max(timings["time/collect_s"], 1e-9),
-                   "lr": lr, "kl": kl_sum / max(n_updates, 1),
+                   "lr": lr, "kl": kl_sum / max(n_updates, 1), "desired_kl": desired_kl,
                    "action_std": float(actor.module[0].module.log_std.exp().mean()), **timings, **stats}
             row.update({k: v / max(n_updates, 1) for k, v in loss_sums.items()})
 
