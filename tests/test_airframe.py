@@ -7,6 +7,7 @@ never read back from the code under test.
 
 from __future__ import annotations
 
+import fnmatch
 import importlib.util
 import math
 import os
@@ -297,7 +298,25 @@ def test_urdf_is_package_data():
     assert "crazyflie2" in res.read_text()
 
 
-@pytest.mark.skipif(importlib.util.find_spec("setuptools") is None, reason="building a wheel needs setuptools")
+def test_pyproject_ships_the_urdf_as_package_data():
+    tomllib = pytest.importorskip("tomllib")
+    config = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
+    patterns = config["package-data"]["torchquad"]
+    assert any(Path("assets", CRAZYFLIE2_URDF).match(p) for p in patterns), patterns
+    assert any(fnmatch.fnmatch("torchquad", inc) for inc in config["packages"]["find"]["include"])
+
+
+def _can_build_wheel() -> bool:
+    """Offline wheel build needs setuptools, plus the ``wheel`` package before setuptools 70.1."""
+    try:
+        import setuptools
+    except ImportError:
+        return False
+    major_minor = tuple(int(x) for x in setuptools.__version__.split(".")[:2] if x.isdigit())
+    return major_minor >= (70, 1) or importlib.util.find_spec("wheel") is not None
+
+
+@pytest.mark.skipif(not _can_build_wheel(), reason="an offline wheel build needs setuptools >= 70.1 or wheel")
 def test_urdf_found_in_non_editable_install(tmp_path):
     """Build a wheel from a copy of the sources, install it into a plain directory and load the preset URDF
     from there in a fresh interpreter that cannot see the source tree."""

@@ -12,8 +12,8 @@ and rotor geometry and the torque-to-thrust ratio from gym-pybullet-drones' ``cf
 an X layout, kf = 3.16e-10 N/rpm², km = 7.94e-12 N·m/rpm², so c_tau = km/kf = 0.0251 m). Motor numbering and
 spin follow Bitcraze's firmware (``power_distribution_quadrotor.c``: M1 front-right, M2 back-right, M3 back-left,
 M4 front-left; M1/M3 counter-clockwise, M2/M4 clockwise), which gym-pybullet-drones' ``cf2x`` torque model
-matches (``z_torque = -k0 + k1 - k2 + k3``). The seed task's
-thrust-to-weight ratio 1.9 and moment scale 0.01 N·m come from Isaac Lab's quadcopter task.
+matches (``z_torque = -k0 + k1 - k2 + k3``). The seed task's thrust-to-weight ratio 1.9 and moment scale
+0.01 N·m come from Isaac Lab's quadcopter task.
 """
 
 from __future__ import annotations
