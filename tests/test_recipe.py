@@ -138,9 +138,15 @@ def test_a_killed_run_resumes_from_its_last_checkpoint(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(REPO))
     proc = subprocess.Popen(args, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     ckpt = run / "checkpoints" / "last.pt"
+    def saved_iteration() -> int:
+        try:
+            return load_checkpoint(ckpt)["iteration"] if ckpt.exists() else 0
+        except CheckpointError:
+            return 0
+
     try:
-        deadline = time.time() + 120
-        while time.time() < deadline and not (ckpt.exists() and load_checkpoint(ckpt)["iteration"] >= 2):
+        deadline = time.time() + 300  # generous: a loaded 2-core box imports torch slowly
+        while time.time() < deadline and saved_iteration() < 2 and proc.poll() is None:
             time.sleep(0.2)
     finally:
         proc.send_signal(signal.SIGKILL)

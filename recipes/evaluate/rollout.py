@@ -151,5 +151,6 @@ def _run(env, base, act, horizon: int) -> Trajectories:
         body_offset=body_offset[: t + 1].cpu(), action=action[:t].cpu(), reward_terms=reward_terms[:t].cpu(),
         episode_length=length.clamp_max(t).cpu(), terminated=terminated.cpu(), truncated=truncated.cpu(),
         dt=float(cfg.step_dt), reward_term_names=tuple(base.reward_term_names),
-        goal_radius=float(cfg.reward.goal_radius), goal_speed=float(cfg.reward.goal_speed),
+        # Success is judged by the paper's goal condition (0.2 m, 0.1 m/s: Trajectories' defaults), not by
+        # the training reward's bonus thresholds, so presets that shape the bonus differently stay comparable.
     )

@@ -80,11 +80,12 @@ def build_actor_critic_from_config(config: dict, action_spec=None):
 
 def load_policy(path: str | Path) -> tuple[torch.nn.Module, dict]:
     """The deterministic policy ``obs [N, 12] -> action [N, 4]`` of a checkpoint (file or run dir),
-    and the run's config dict."""
+    and the run's config dict. Uses the moving-average actor when the run kept one (``model.ema_decay``)."""
     data = load_checkpoint(find_checkpoint(path))
     actor, _, _ = build_actor_critic_from_config(data["config"])
     try:
-        actor.load_state_dict(data["actor"])
+        # the averaged actor, when the run kept one, is the policy meant for deployment
+        actor.load_state_dict(data.get("actor_ema") or data["actor"])
     except RuntimeError as err:
         raise CheckpointError(f"checkpoint {path} does not match its own model config: {err}") from err
     policy = deterministic_policy_module(actor).eval()

@@ -71,6 +71,10 @@ class ModelConfig:
     activation: str = "relu"
     init_std: float = 1.0
     normalize_observations: bool = False
+    # > 0: keep an exponential moving average of the actor (decay per iteration) and use it for
+    # evaluation, checkpoints' deployable policy and export. Averaging over iterations cancels the
+    # iteration-to-iteration wander of the hover point that on-policy updates cause.
+    ema_decay: float = 0.0
 
 
 @dataclass
@@ -131,9 +135,9 @@ def _fast() -> TrainConfig:
         env=PointToPointConfig(num_envs=1024, compile_physics=False),
         collector=CollectorConfig(steps_per_env=24, total_frames=8_000_000),
         loss=LossConfig(entropy_coeff=0.0),
-        model=ModelConfig(actor_hidden=(64, 64), critic_hidden=(64, 64), activation="elu", init_std=0.3,
-                          normalize_observations=True),
-        optim=OptimConfig(num_epochs=5, num_minibatches=4),
+        model=ModelConfig(actor_hidden=(64, 64), critic_hidden=(64, 64), activation="elu", init_std=0.2,
+                          normalize_observations=True, ema_decay=0.8),
+        optim=OptimConfig(num_epochs=5, num_minibatches=4, lr_max=2e-3),
     )
 
 

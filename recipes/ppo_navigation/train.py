@@ -16,6 +16,7 @@ The training clock (``time/train_s``) excludes in-training evaluation and checkp
 
 from __future__ import annotations
 
+import copy
 import csv
 import json
 import math
@@ -107,6 +108,30 @@ def _desired_kl(cfg: TrainConfig, frames_done: int, total_frames: int, train_tim
     return o.desired_kl * (o.desired_kl_final / o.desired_kl) ** min(progress, 1.0)
 
 
+class PolicyAverage:
+    """Exponential moving average of an actor's parameters and float buffers, updated once per iteration:
+    ``avg ← decay·avg + (1 − decay)·live``. The average is what gets evaluated and deployed; the live actor
+    keeps collecting and learning."""
+
+    def __init__(self, actor, decay: float):
+        if not 0.0 < decay < 1.0:
+            raise ValueError(f"model.ema_decay must be in (0, 1), got {decay!r}")
+        self.decay = decay
+        self.actor = copy.deepcopy(actor)
+        for p in self.actor.parameters():
+            p.requires_grad_(False)
+
+    @torch.no_grad()
+    def update(self, actor) -> None:
+        for avg, live in zip(self.actor.parameters(), actor.parameters()):
+            avg.lerp_(live, 1.0 - self.decay)
+        for avg, live in zip(self.actor.buffers(), actor.buffers()):
+            if avg.is_floating_point() and avg.dim() > 0:
+                avg.lerp_(live, 1.0 - self.decay)
+            else:
+                avg.copy_(live)
+
+
 # ---------------------------------------------------------------- statistics
 def _gaussian_kl(loc0, scale0, loc1, scale1) -> torch.Tensor:
     """Mean KL(old || new) of diagonal Gaussians."""
@@ -181,6 +206,7 @@ def main(cfg: TrainConfig) -> dict:
     env = make_env(cfg)
     actor, critic, norm = make_models(cfg, env)
     advantage, loss_module = make_loss(cfg, actor, critic)
+    ema = PolicyAverage(actor, cfg.model.ema_decay) if cfg.model.ema_decay > 0 else None
     optimizer = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr)
     lr = cfg.optim.lr
 
@@ -195,6 +221,8 @@ def main(cfg: TrainConfig) -> dict:
                 f"checkpoint {ckpt_path} was trained with model {saved_model}, but this run asks for "
                 f"{current_model}; use another run_dir or resume=false")
         actor.load_state_dict(state["actor"])
+        if ema is not None:
+            ema.actor.load_state_dict(state.get("actor_ema") or state["actor"])
         critic.load_state_dict(state["critic"])
         optimizer.load_state_dict(state["optimizer"])
         lr = state["lr"]
@@ -228,6 +256,7 @@ def main(cfg: TrainConfig) -> dict:
         save_checkpoint(ckpt_path, {
             "config": config_to_dict(cfg),
             "actor": actor.state_dict(),
+            **({"actor_ema": ema.actor.state_dict()} if ema is not None else {}),
             "critic": critic.state_dict(),
             "optimizer": optimizer.state_dict(),
             "lr": lr,
@@ -299,6 +328,8 @@ def main(cfg: TrainConfig) -> dict:
                 for group in optimizer.param_groups:
                     group["lr"] = lr
             collector.update_policy_weights_()
+            if ema is not None:
+                ema.update(actor)
             t_update = time.perf_counter()
             timings["time/update_s"] = t_update - t_adv
             iteration += 1
@@ -315,7 +346,7 @@ def main(cfg: TrainConfig) -> dict:
 
             stop = False
             if cfg.eval.interval > 0 and iteration % cfg.eval.interval == 0:
-                result = _quick_eval(actor, cfg, cfg.eval.episodes)
+                result = _quick_eval(ema.actor if ema else actor, cfg, cfg.eval.episodes)
                 result.update(iteration=iteration, frames=frames_done, train_time_s=train_time)
                 evals.append(result)
                 row["eval/success_rate"] = result["success_rate"]
@@ -343,13 +374,18 @@ def main(cfg: TrainConfig) -> dict:
         collector.shutdown()
         if progress is not None:
             progress.close()
+        if cfg.eval.interval > 0 and (not evals or evals[-1]["iteration"] != iteration):
+            # the run's last policy is always evaluated, whatever the interval
+            result = _quick_eval(ema.actor if ema else actor, cfg, cfg.eval.episodes)
+            result.update(iteration=iteration, frames=frames_done, train_time_s=train_time)
+            evals.append(result)
     checkpoint()
     summary.update(frames=frames_done, iterations=iteration, train_time_s=train_time, evals=evals)
     if metrics_csv.rows:
         last = metrics_csv.rows[-1]
         summary["last"] = {k: float(v) for k, v in last.items() if v not in ("", None)}
     if cfg.eval.final:
-        summary["final_eval"] = _final_eval(actor, cfg, run_dir, metrics_csv.rows)
+        summary["final_eval"] = _final_eval(ema.actor if ema else actor, cfg, run_dir, metrics_csv.rows)
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
     return summary
 
