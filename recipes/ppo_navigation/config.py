@@ -135,9 +135,9 @@ def _fast() -> TrainConfig:
         env=PointToPointConfig(num_envs=1024, compile_physics=False),
         collector=CollectorConfig(steps_per_env=24, total_frames=8_000_000),
         loss=LossConfig(entropy_coeff=0.0),
-        model=ModelConfig(actor_hidden=(64, 64), critic_hidden=(64, 64), activation="elu", init_std=0.2,
+        model=ModelConfig(actor_hidden=(64, 64), critic_hidden=(64, 64), activation="relu", init_std=0.3,
                           normalize_observations=True, ema_decay=0.8),
-        optim=OptimConfig(num_epochs=5, num_minibatches=4, lr_max=2e-3),
+        optim=OptimConfig(num_epochs=5, num_minibatches=4),
     )
 
 

@@ -40,6 +40,8 @@ from .models import deterministic_policy_module, make_actor_critic
 __all__ = ["main", "make_env", "make_models", "make_loss", "make_logger", "cli"]
 
 
+UPDATE_KEYS = ("observation", "action", "action_log_prob", "advantage", "value_target", "state_value", "loc", "scale")
+
 # ---------------------------------------------------------------- builders
 def make_env(cfg: TrainConfig) -> PointToPointEnv:
     return PointToPointEnv(cfg.env, seed=cfg.seed)
@@ -289,7 +291,9 @@ def main(cfg: TrainConfig) -> dict:
                 advantage(data)
             t_adv = time.perf_counter()
             timings["time/gae_s"] = t_adv - t_collected
-            flat = data.reshape(-1)
+            # only what the loss and the KL need: indexing minibatches out of the full batch (info, next, ...)
+            # would cost more than the forward pass of the small networks
+            flat = data.select(*UPDATE_KEYS).reshape(-1)
             loss_sums = {"loss/objective": 0.0, "loss/critic": 0.0, "loss/entropy": 0.0}
             kl_sum, n_updates = 0.0, 0
             desired_kl = _desired_kl(cfg, frames_done, total_frames, train_time)
