@@ -52,7 +52,10 @@ def test_presets_carry_the_documented_numbers():
     assert isaac.optim.schedule == "adaptive_kl" and isaac.optim.desired_kl == 0.01
     assert isaac.env.start_mode == "fixed" and isaac.env.reward.goal_bonus == 0.0
     assert isaac.env.max_episode_steps == 499
-    assert set(PRESETS) == {"paper", "isaaclab", "fast"}
+    assert set(PRESETS) == {"paper", "isaaclab", "fast", "fast_dr"}
+    dr = make_config(["preset=fast_dr"])
+    assert dr.env.effects.randomizes_body and dr.env.effects.wind_enabled and dr.env.effects.thrust_noise_std > 0
+    assert make_config(["preset=fast"]).env.effects == type(dr.env.effects)()  # fast itself is clean
 
 
 def test_overrides_are_typed_and_validated():

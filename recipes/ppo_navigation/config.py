@@ -9,7 +9,12 @@ Three presets (``preset=<name>`` on the command line):
   entropy 0, 200 iterations × 98 304 frames, seed 42, on Isaac Lab's own task variant
   (fixed start, no goal bonus, 499-step time-out).
 * ``fast``: chosen by measurement to reach ≥ 95 % held-goal success in seconds on a 2-core CPU
-  (see README's results table and ``bench/time_to_success.py``).
+  (see README's results table and ``bench/time_to_success.py``): 1024 envs, 64 × 64 ReLU, initial action
+  std 0.3, running observation normalisation, no entropy bonus, and a moving average of the actor
+  (decay 0.8 per iteration) as the evaluated/deployed policy.
+* ``fast_dr``: ``fast`` trained with domain randomisation (mass, inertia, thrust-to-weight, moment scale),
+  thrust noise and sag, wind with gusts and drag, and motor lag (``bench/robustness.py`` compares it with
+  ``fast`` on the robustness grid).
 
 Any field can be overridden with dotted ``section.field=value`` arguments, e.g.
 ``python -m recipes.ppo_navigation preset=fast env.num_envs=512 optim.lr=3e-4 seed=3``.
@@ -23,7 +28,7 @@ import typing
 from dataclasses import dataclass, field
 from typing import Any
 
-from torchquad.envs import PointToPointConfig
+from torchquad.envs import EffectsConfig, PointToPointConfig
 
 __all__ = ["TrainConfig", "PRESETS", "make_config", "apply_overrides", "config_to_dict"]
 
@@ -141,7 +146,29 @@ def _fast() -> TrainConfig:
     )
 
 
-PRESETS = {"paper": _paper, "isaaclab": _isaaclab, "fast": _fast}
+def _fast_dr() -> TrainConfig:
+    """``fast`` trained under domain randomisation and disturbances, for robustness (issue: sim-to-real)."""
+    cfg = _fast()
+    effects = EffectsConfig(
+        thrust_noise_std=0.1,
+        thrust_bias_range=(0.85, 1.0),
+        mass_range=(0.75, 1.3),
+        inertia_range=(0.8, 1.2),
+        thrust_to_weight_range=(0.9, 1.1),
+        moment_scale_range=(0.8, 1.2),
+        wind_mean=(1.35, 0.0, 0.0),
+        wind_random_direction=True,
+        wind_gust_std=0.34,
+        drag=(0.01, 0.01, 0.01),
+        motor_time_constant=0.03,
+    )
+    cfg.preset = "fast_dr"
+    cfg.env = cfg.env.replace(effects=effects)
+    cfg.collector.total_frames = 12_000_000
+    return cfg
+
+
+PRESETS = {"paper": _paper, "isaaclab": _isaaclab, "fast": _fast, "fast_dr": _fast_dr}
 
 
 def _convert(value: str, annotation: Any) -> Any:

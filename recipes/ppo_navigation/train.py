@@ -345,7 +345,7 @@ def main(cfg: TrainConfig) -> dict:
                    "time/iteration_s": iter_time, "fps": frames_per_batch / iter_time,
                    "collect_fps": frames_per_batch / max(timings["time/collect_s"], 1e-9),
                    "lr": lr, "kl": kl_sum / max(n_updates, 1), "desired_kl": desired_kl,
-                   "action_std": float(actor.module[0].module.log_std.exp().mean()), **timings, **stats}
+                   "action_std": float(actor.module[0].module.log_std.detach().exp().mean()), **timings, **stats}
             row.update({k: v / max(n_updates, 1) for k, v in loss_sums.items()})
 
             stop = False
