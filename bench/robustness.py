@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 
@@ -22,22 +21,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import torch  # noqa: E402
 
+from _machine import machine_line  # noqa: E402
+
 from recipes.evaluate.plots import plot_robustness  # noqa: E402
 from recipes.evaluate.robustness import format_robustness_markdown, robustness_report  # noqa: E402
 from recipes.ppo_navigation.checkpoint import load_policy  # noqa: E402
 from recipes.ppo_navigation.config import make_config  # noqa: E402
 from recipes.ppo_navigation.train import main as train  # noqa: E402
 from torchquad.envs import PointToPointConfig  # noqa: E402
-
-
-def cpu_name() -> str:
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return "unknown CPU"
 
 
 def ensure_run(preset: str, run_dir: Path | None, out: Path, args) -> Path:
@@ -75,8 +66,7 @@ def main() -> None:
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     args.out.mkdir(parents=True, exist_ok=True)
-    print(f"# robustness — {cpu_name()}, {os.cpu_count()} cores, torch {torch.__version__}, threads={args.threads}, "
-          f"{args.episodes} episodes per point")
+    print(f"# robustness — {machine_line(args.threads)}, {args.episodes} episodes per point")
 
     runs = {"clean": ensure_run("fast", args.clean_run, args.out, args),
             "domain_randomised": ensure_run("fast_dr", args.dr_run, args.out, args)}

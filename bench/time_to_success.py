@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import statistics
 import sys
 import time
@@ -29,18 +27,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import torch  # noqa: E402
 
+from _machine import machine_line  # noqa: E402
+
 from recipes.ppo_navigation.config import make_config  # noqa: E402
 from recipes.ppo_navigation.train import main  # noqa: E402
-
-
-def cpu_name() -> str:
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def first_reaching(evals: list[dict], key: str, predicate) -> tuple[float | None, int | None]:
@@ -104,8 +94,7 @@ def main_cli() -> None:
                           "isaaclab": args.paper_eval_interval}
     args.budget_s = {"fast": args.fast_budget_s, "paper": args.paper_budget_s, "isaaclab": args.paper_budget_s}
 
-    print(f"# time to success — {cpu_name()}, {os.cpu_count()} cores, torch {torch.__version__}, "
-          f"threads={args.threads}, eval {args.eval_episodes} episodes every "
+    print(f"# time to success — {machine_line(args.threads)}, eval {args.eval_episodes} episodes every "
           f"{args.fast_eval_interval} (fast) / {args.paper_eval_interval} (paper) iterations")
     results = []
     for preset in args.presets:

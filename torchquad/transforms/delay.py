@@ -15,6 +15,7 @@ from torchrl.data import TensorSpec
 from torchrl.envs.transforms import Transform
 
 from ..airframe import crazyflie2
+from ._spec import copy_spec_to_out_keys
 
 __all__ = ["ActionDelay", "ObservationDelay", "seed_hover_action"]
 
@@ -184,10 +185,7 @@ class ObservationDelay(_FifoTransform):
         return next_tensordict
 
     def transform_observation_spec(self, observation_spec: TensorSpec) -> TensorSpec:
-        for in_key, out_key in zip(self.in_keys, self.out_keys):
-            if out_key != in_key:
-                observation_spec[out_key] = observation_spec[in_key].clone()
-        return observation_spec
+        return copy_spec_to_out_keys(self, observation_spec)
 
     def extra_repr(self) -> str:
         return f"delay={self.delay}, in_keys={self.in_keys}"

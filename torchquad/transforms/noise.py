@@ -10,6 +10,8 @@ from tensordict import TensorDictBase
 from torchrl.data import TensorSpec
 from torchrl.envs.transforms import Transform
 
+from ._spec import copy_spec_to_out_keys
+
 __all__ = ["ObservationNoise", "OBSERVATION_GROUPS"]
 
 OBSERVATION_GROUPS: dict[str, slice] = {
@@ -111,10 +113,7 @@ class ObservationNoise(Transform):
         return self._call(tensordict_reset)
 
     def transform_observation_spec(self, observation_spec: TensorSpec) -> TensorSpec:
-        for in_key, out_key in zip(self.in_keys, self.out_keys):
-            if out_key != in_key:
-                observation_spec[out_key] = observation_spec[in_key].clone()
-        return observation_spec
+        return copy_spec_to_out_keys(self, observation_spec)
 
     def extra_repr(self) -> str:
         parts = [f"{k}={self.std[s].tolist()}" for k, s in OBSERVATION_GROUPS.items() if self.std.numel() >= s.stop]
