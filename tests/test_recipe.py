@@ -58,6 +58,19 @@ def test_presets_carry_the_documented_numbers():
     assert make_config(["preset=fast"]).env.effects == type(dr.env.effects)()  # fast itself is clean
 
 
+def test_sim2real_section_wraps_the_training_env_in_transforms():
+    from torchrl.envs import TransformedEnv
+
+    from recipes.ppo_navigation.train import make_env
+    from torchquad.transforms import ActionDelay, ObservationNoise
+
+    env = make_env(make_config(["preset=fast_dr", "env.num_envs=4"]))
+    assert isinstance(env, TransformedEnv)
+    kinds = [type(t) for t in env.transform]
+    assert ActionDelay in kinds and ObservationNoise in kinds
+    assert not isinstance(make_env(make_config(["preset=fast", "env.num_envs=4"])), TransformedEnv)
+
+
 def test_overrides_are_typed_and_validated():
     cfg = make_config(["preset=fast", "env.num_envs=8", "optim.lr=0.001", "model.actor_hidden=(32,32)",
                        "env.reward.goal_bonus=0", "model.normalize_observations=true"])

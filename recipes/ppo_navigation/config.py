@@ -13,7 +13,7 @@ Three presets (``preset=<name>`` on the command line):
   std 0.3, running observation normalisation, no entropy bonus, and a moving average of the actor
   (decay 0.8 per iteration) as the evaluated/deployed policy.
 * ``fast_dr``: ``fast`` trained with domain randomisation (mass, inertia, thrust-to-weight, moment scale),
-  thrust noise and sag, wind with gusts and drag, and motor lag (``bench/robustness.py`` compares it with
+  thrust noise and sag, wind with gusts and drag, motor lag, one step of action latency and sensor noise (``bench/robustness.py`` compares it with
   ``fast`` on the robustness grid).
 
 Any field can be overridden with dotted ``section.field=value`` arguments, e.g.
@@ -99,6 +99,22 @@ class EvalConfig:
 
 
 @dataclass
+class Sim2RealConfig:
+    """TorchRL transforms between the env and the policy during training (all off by default)."""
+    action_delay: int = 0            # policy steps (× step_dt) between the policy's action and its effect
+    observation_delay: int = 0       # policy steps the observation lags the simulator state
+    noise_lin_vel: float = 0.0       # Gaussian observation noise std per group: m/s,
+    noise_ang_vel: float = 0.0       # rad/s,
+    noise_projected_gravity: float = 0.0  # unit vector components,
+    noise_goal: float = 0.0          # m
+
+    @property
+    def enabled(self) -> bool:
+        return bool(self.action_delay or self.observation_delay or self.noise_lin_vel or self.noise_ang_vel
+                    or self.noise_projected_gravity or self.noise_goal)
+
+
+@dataclass
 class TrainConfig:
     preset: str = "paper"
     seed: int = 0
@@ -113,6 +129,7 @@ class TrainConfig:
     model: ModelConfig = field(default_factory=ModelConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
+    sim2real: Sim2RealConfig = field(default_factory=Sim2RealConfig)
 
     @property
     def frames_per_batch(self) -> int:
@@ -164,6 +181,8 @@ def _fast_dr() -> TrainConfig:
     )
     cfg.preset = "fast_dr"
     cfg.env = cfg.env.replace(effects=effects)
+    cfg.sim2real = Sim2RealConfig(action_delay=1, noise_lin_vel=0.02, noise_ang_vel=0.05,
+                                  noise_projected_gravity=0.01, noise_goal=0.01)
     cfg.collector.total_frames = 12_000_000
     return cfg
 

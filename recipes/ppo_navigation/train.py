@@ -43,11 +43,41 @@ __all__ = ["main", "make_env", "make_models", "make_loss", "make_logger", "cli"]
 UPDATE_KEYS = ("observation", "action", "action_log_prob", "advantage", "value_target", "state_value", "loc", "scale")
 
 # ---------------------------------------------------------------- builders
-def make_env(cfg: TrainConfig) -> PointToPointEnv:
-    return PointToPointEnv(cfg.env, seed=cfg.seed)
+def make_sim2real_transforms(cfg: TrainConfig, seed: int) -> list:
+    """Fresh latency / sensor-noise transforms of the ``sim2real`` section (empty when it is off)."""
+    s = cfg.sim2real
+    if not s.enabled:
+        return []
+    from torchquad.transforms import ActionDelay, ObservationDelay, ObservationNoise
+
+    transforms = []
+    if s.action_delay:
+        transforms.append(ActionDelay(s.action_delay))
+    if s.observation_delay:
+        transforms.append(ObservationDelay(s.observation_delay))
+    if s.noise_lin_vel or s.noise_ang_vel or s.noise_projected_gravity or s.noise_goal:
+        transforms.append(ObservationNoise(lin_vel=s.noise_lin_vel, ang_vel=s.noise_ang_vel,
+                                           projected_gravity=s.noise_projected_gravity, goal=s.noise_goal,
+                                           seed=seed))
+    return transforms
 
 
-def make_models(cfg: TrainConfig, env: PointToPointEnv):
+def make_env(cfg: TrainConfig):
+    """The training env: :class:`PointToPointEnv`, wrapped in the ``sim2real`` transforms when enabled."""
+    env = PointToPointEnv(cfg.env, seed=cfg.seed)
+    transforms = make_sim2real_transforms(cfg, seed=cfg.seed + 1)
+    if transforms:
+        from torchrl.envs import Compose, TransformedEnv
+
+        env = TransformedEnv(env, Compose(*transforms))
+    return env
+
+
+def _base_env(env) -> PointToPointEnv:
+    return env.base_env if hasattr(env, "base_env") else env
+
+
+def make_models(cfg: TrainConfig, env):
     m = cfg.model
     actor, critic, norm = make_actor_critic(
         actor_hidden=tuple(m.actor_hidden),
@@ -230,7 +260,7 @@ def main(cfg: TrainConfig) -> dict:
         lr = state["lr"]
         frames_done, iteration, train_time = state["frames"], state["iteration"], state["train_time_s"]
         torch.set_rng_state(state["rng"]["torch"])
-        env._generator.set_state(state["rng"]["env"])
+        _base_env(env)._generator.set_state(state["rng"]["env"])
         resumed = True
     (run_dir / "config.json").write_text(json.dumps(config_to_dict(cfg), indent=2, default=str))
 
@@ -265,7 +295,7 @@ def main(cfg: TrainConfig) -> dict:
             "frames": frames_done,
             "iteration": iteration,
             "train_time_s": train_time,
-            "rng": {"torch": torch.get_rng_state(), "env": env._generator.get_state()},
+            "rng": {"torch": torch.get_rng_state(), "env": _base_env(env)._generator.get_state()},
         })
 
     evals: list[dict] = []
@@ -403,7 +433,8 @@ def _quick_eval(actor, cfg: TrainConfig, episodes: int) -> dict:
 
     policy = deterministic_policy_module(actor)
     was_training = policy.training
-    m = summarize(rollout_episodes(cfg.env, policy, num_episodes=episodes, seed=10_000 + cfg.seed))
+    m = summarize(rollout_episodes(cfg.env, policy, num_episodes=episodes, seed=10_000 + cfg.seed,
+                                   transforms=make_sim2real_transforms(cfg, seed=20_000 + cfg.seed) or None))
     policy.train(was_training)
     return {
         "success_rate": m["success_rate"],
