@@ -1,15 +1,19 @@
 """Pure tensor kernels behind :class:`~torchquad.envs.PointToPointEnv`.
 
-Two functions, built once per config by :func:`make_kernels` (every option is a Python constant baked into
-them, so ``torch.compile(..., dynamic=False)`` specialises and fuses each into a handful of vectorised
-loops):
+Built once per config by :func:`make_kernels` (every option is a Python constant baked into them, so
+``torch.compile(..., dynamic=False)`` specialises and fuses each into a few vectorised loops):
 
-* ``step(st, action, draws)``: clamp → actuator effects → wrench → ``decimation`` physics substeps →
+* ``step(st, action, rng)``: clamp → actuator effects → wrench → ``decimation`` physics substeps →
   observation → reward terms → dones → goal shifts, for all ``N`` envs at once.
-* ``reset(st, mask, draws, start_count, prev)``: draw a new episode for the envs in ``mask`` and blend it
+* ``reset(st, mask, rng, start_count, prev)``: draw a new episode for the envs in ``mask`` and blend it
   into the state with ``torch.where`` (no boolean indexing, no host sync). With ``prev`` (the outputs of
   ``step``) it also blends the root outputs of ``step_and_maybe_reset`` exactly as TorchRL's generic
   ``_update_during_reset`` would.
+* ``step_and_reset``: both in one kernel (the env's ``step_and_maybe_reset`` fast path).
+
+The env calls them through ``step_packed`` / ``reset_packed`` / ``fused_packed``, whose inputs and outputs
+are a few big tensors (see "packing" below): the per-call cost of a compiled graph grows with the number
+of tensors it takes and returns.
 
 State ``st`` is a dict of structure-of-arrays tensors (components in rows, envs in columns):
 ``state [13, N]`` (p, q (w,x,y,z), v world, ω body), ``goal [3, N]``, ``count [N]`` (int64),
@@ -17,9 +21,17 @@ State ``st`` is a dict of structure-of-arrays tensors (components in rows, envs 
 ``inertia_scale``, ``ttw``, ``moment``, ``bias`` (``[N]``), ``wind_mean``, ``wind_gust`` (``[3, N]``),
 ``motor`` (``[4, N]``, the lagged (F, τ) wrench), ``fault_step``, ``fault_rotor`` (``[N]``, int64).
 
-Randomness never comes from inside a kernel: the env draws one ``torch.rand([K, N])`` block per call from
-its own generator and the kernel consumes its rows in a fixed order (normals by Box–Muller), so results
-depend only on the seed and compiled and eager kernels consume identical numbers.
+Outputs are structure-of-arrays too (``[k, N]`` or ``[N]``) except the observation, ``[N, 12]``: strided
+accesses slow inductor's vectorised CPU loops, so the env hands the rest to TorchRL as transposed views
+rather than copying them. Masks cross every kernel boundary as 0/1 floats (``mask``, ``flags`` rows
+terminated, truncated, done, goal_reached): inductor's CPU code loads and stores ``bool`` buffers one byte
+at a time, which made the kernels ~3x slower; the env converts the whole flag block to ``bool`` in one op.
+
+Randomness: ``rng`` is either a ``[K, N]`` block of U[0, 1) draws made by the env from its own
+``torch.Generator`` (eager kernels) or ``(keys, iota)``: two int32 keys drawn from that generator per call
+and ``arange(N)``, from which the kernel hashes its uniforms (:func:`hash_uniform`; compiled kernels,
+where this is ~6x cheaper than ``torch.rand``). Either way the kernel reads its rows in a fixed order
+(normals by Box–Muller) and results depend only on the seed; the two modes give different streams.
 """
 
 from __future__ import annotations
@@ -36,16 +48,62 @@ from .config import PointToPointConfig
 __all__ = ["Kernels", "make_kernels", "observation_components"]
 
 
+_HASH_MUL = 0x45D9F3B  # multiplier of the 32-bit integer hash (T. Mueller's "hash32"), < 2^31
+
+
+def _hash32(x: torch.Tensor) -> torch.Tensor:
+    """A bijective 32-bit integer mix on ``int32`` tensors (bit patterns; products wrap mod 2^32)."""
+    x = x ^ ((x >> 16) & 0xFFFF)
+    x = x * _HASH_MUL
+    x = x ^ ((x >> 16) & 0xFFFF)
+    x = x * _HASH_MUL
+    return x ^ ((x >> 16) & 0xFFFF)
+
+
+def _hash_row(keys: torch.Tensor, iota: torch.Tensor, row: int) -> torch.Tensor:
+    counter = iota + row * iota.shape[0]
+    return _hash32(_hash32(counter ^ keys[0]) ^ keys[1])
+
+
+def hash_uniform(keys: torch.Tensor, iota: torch.Tensor, row: int) -> torch.Tensor:
+    """Row ``row`` of a counter-based U[0, 1) stream: ``[N]`` floats (24 bits) from ``keys`` (``[2]``
+    int32, drawn from the env's generator per call) and ``iota = arange(N)`` (int32). Row ``r`` of env ``i``
+    hashes the counter ``r·N + i`` through two keyed rounds, so every (call, row, env) gets its own value."""
+    x = _hash_row(keys, iota, row)
+    return ((x >> 8) & 0xFFFFFF).to(torch.float32) * (1.0 / 16777216.0)
+
+
+def hash_uniform_pair(keys: torch.Tensor, iota: torch.Tensor, row: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Two ``[N]`` U[0, 1) rows of 16 bits each (the two halves of one hash): half the cost of two
+    :func:`hash_uniform` rows, for positions, where 2^-16 of the box (61 µm for 4 m) is plenty."""
+    x = _hash_row(keys, iota, row)
+    scale = 1.0 / 65536.0
+    return ((x >> 16) & 0xFFFF).to(torch.float32) * scale, (x & 0xFFFF).to(torch.float32) * scale
+
+
 class _Draws:
-    """Sequential reader of the rows of a ``[K, N]`` block of U[0, 1) draws."""
+    """Sequential reader of U[0, 1) rows: from a ``[K, N]`` block (eager kernels: ``torch.rand``) or from
+    the counter-based hash stream ``(keys, iota)`` starting at row ``first_row`` (compiled kernels: the
+    numbers are made inside the fused loop instead of by ~3 ns/number Mersenne Twister calls)."""
 
-    def __init__(self, block: torch.Tensor | None):
-        self.block = block
-        self.size = 0 if block is None else block.shape[0]
-        self.i = 0
+    def __init__(self, rng, expected: int, first_row: int = 0):
+        self.rng, self.expected, self.first_row, self.i = rng, expected, first_row, 0
+        if isinstance(rng, torch.Tensor):
+            assert rng.shape[0] == expected, f"draw block has {rng.shape[0]} rows, kernel needs {expected}"
+        else:
+            assert expected == 0 or rng is not None, "kernel needs random draws"
 
-    def uniform(self, k: int) -> list:
-        rows = [self.block[self.i + j] for j in range(k)]
+    def uniform(self, k: int, coarse: bool = False) -> list:
+        """``k`` rows; ``coarse`` rows may have 16-bit resolution (hashed stream: two rows per hash)."""
+        if isinstance(self.rng, torch.Tensor):
+            rows = [self.rng[self.i + j] for j in range(k)]
+        else:
+            keys, iota = self.rng
+            row = self.first_row + self.i  # row numbers stay unique: a pair uses one of its two numbers
+            if coarse:
+                rows = [u for j in range(0, k, 2) for u in hash_uniform_pair(keys, iota, row + j)][:k]
+            else:
+                rows = [hash_uniform(keys, iota, row + j) for j in range(k)]
         self.i += k
         return rows
 
@@ -60,7 +118,18 @@ class _Draws:
         return out[:k]
 
     def done(self) -> None:
-        assert self.i == self.size, f"kernel consumed {self.i} draw rows, block has {self.size}"
+        assert self.i == self.expected, f"kernel consumed {self.i} draw rows, expected {self.expected}"
+
+
+def _f(mask: torch.Tensor) -> torch.Tensor:
+    return torch.where(mask, 1.0, 0.0)
+
+
+def _rows(x) -> list:
+    """A list of ``[N]`` rows from a row, a ``[k, N]`` tensor or a list of rows."""
+    if isinstance(x, (list, tuple)):
+        return list(x)
+    return [x] if x.ndim == 1 else list(x.unbind(0))
 
 
 def _n_normal_rows(k: int) -> int:
@@ -107,9 +176,22 @@ def observation_components(p, q, v, w, goal):
 
 @dataclass(frozen=True)
 class Kernels:
+    """The kernels of one config. ``*_packed`` work on packed blocks (see :func:`make_kernels`); each
+    ``*_layout`` is ``({name: (start, stop, rows)} float, {…} int64)`` for the blocks it returns."""
+
     step: Callable
     reset: Callable
+    step_and_reset: Callable
+    step_packed: Callable
+    reset_packed: Callable
+    fused_packed: Callable
     commanded_wrench: Callable
+    unpack: Callable
+    pack: Callable
+    state_layout: tuple
+    step_layout: tuple
+    reset_layout: tuple
+    fused_layout: tuple
     step_draws: int  # rows of U[0,1) consumed by one step
     reset_draws: int  # rows consumed by one reset
     state_keys: tuple  # keys of the state dict
@@ -179,18 +261,18 @@ def make_kernels(cfg: PointToPointConfig, mixer: torch.Tensor, mixer_inv: torch.
         + int(wind_on and fx.wind_random_direction) + 3 * int(failure_on)
     )
 
-    def sample_goal(ref, yaw, dr: _Draws):
-        """Goal components for all envs: ``tries`` candidates, first one at least ``min_d`` from ``ref``."""
+    def sample_goal(ref, yaw, u: list):
+        """Goal components for all envs from ``3·tries`` uniform rows ``u``: ``tries`` candidates, the first
+        one at least ``min_d`` from ``ref`` wins (the last one if none is)."""
         cands = []
-        for _ in range(tries):
+        for t in range(tries):
+            ut = u[3 * t:3 * t + 3]
             if cfg.goal_mode == "world":
-                u = dr.uniform(3)
-                rng = (cfg.goal_x_range, cfg.goal_y_range, cfg.goal_z_range)
-                cands.append([_lerp(lo, hi, ui) for (lo, hi), ui in zip(rng, u)])
+                box = (cfg.goal_x_range, cfg.goal_y_range, cfg.goal_z_range)
+                cands.append([_lerp(lo, hi, ui) for (lo, hi), ui in zip(box, ut)])
             else:
-                u = dr.uniform(3)
-                rng = (cfg.goal_offset_x_range, cfg.goal_offset_y_range, cfg.goal_offset_z_range)
-                ox, oy, oz = (_lerp(lo, hi, ui) for (lo, hi), ui in zip(rng, u))
+                box = (cfg.goal_offset_x_range, cfg.goal_offset_y_range, cfg.goal_offset_z_range)
+                ox, oy, oz = (_lerp(lo, hi, ui) for (lo, hi), ui in zip(box, ut))
                 c, s = _cos_sin(yaw)
                 gz = (ref[2] + oz).clamp(cfg.min_height + 0.2, cfg.max_height - 0.2)
                 cands.append([ref[0] + (c * ox - s * oy), ref[1] + (s * ox + c * oy), gz])
@@ -200,9 +282,6 @@ def make_kernels(cfg: PointToPointConfig, mixer: torch.Tensor, mixer_inv: torch.
             ok = d2 >= min_d2
             goal = [torch.where(ok, ci, gi) for ci, gi in zip(cand, goal)]
         return goal
-
-    def stack_nk(comps, like):
-        return torch.stack([c if isinstance(c, torch.Tensor) else torch.full_like(like, c) for c in comps], dim=-1)
 
     # ------------------------------------------------------------------------------------ step
     def commanded_wrench(st: dict, action: torch.Tensor, noise):
@@ -233,14 +312,14 @@ def make_kernels(cfg: PointToPointConfig, mixer: torch.Tensor, mixer_inv: torch.
             thrust, torque = wrench[0], wrench[1:]
         return thrust, torque
 
-    def step(st: dict, action: torch.Tensor, draws: torch.Tensor | None):
-        dr = _Draws(draws)
+    def step(st: dict, action: torch.Tensor, rng):
+        dr = _Draws(rng, step_draws)
         out = {}
         finite = torch.isfinite(action)
         if zero_bad_actions:
             action = torch.where(finite, action, 0.0)
         else:
-            out["action_ok"] = finite.all()
+            out["all_finite"] = torch.where(finite, 1.0, 0.0).amin()  # 1.0 or 0.0: bool buffers are slow
         normals = dr.normal(n_step_normals) if n_step_normals else []
         thrust, torque = commanded_wrench(st, action.clamp(-1.0, 1.0), normals.pop(0) if noise_on else None)
         count = st["count"]
@@ -248,7 +327,7 @@ def make_kernels(cfg: PointToPointConfig, mixer: torch.Tensor, mixer_inv: torch.
         wind = None
         if wind_on:
             gust = [wind_decay * g + wind_kick * n for g, n in zip(st["wind_gust"].unbind(0), normals[:3])]
-            new["wind_gust"] = torch.stack(gust, 0)
+            new["wind_gust"] = gust
             wind = [m + g for m, g in zip(st["wind_mean"].unbind(0), gust)]
         ms_scale = st["mass_scale"] if body_rand else None
         in_scale = st["inertia_scale"] if body_rand else None
@@ -260,7 +339,7 @@ def make_kernels(cfg: PointToPointConfig, mixer: torch.Tensor, mixer_inv: torch.
             for _ in range(cfg.decimation):
                 applied = [m + lag_alpha * (c - m) for m, c in zip(applied, cmd)]
                 s = dynamics.step_components(s, applied[0], applied[1:], phys, ms_scale, in_scale, wind)
-            new["motor"] = torch.stack(applied, 0)
+            new["motor"] = applied
         else:
             for _ in range(cfg.decimation):
                 s = dynamics.step_components(s, thrust, torque, phys, ms_scale, in_scale, wind)
@@ -289,37 +368,39 @@ def make_kernels(cfg: PointToPointConfig, mixer: torch.Tensor, mixer_inv: torch.
                 shift = count % shift_every == 0
             if cfg.waypoints:
                 shift = reached if shift is None else shift | reached
-            cand = sample_goal(p, 0.0, dr)
+            cand = sample_goal(p, 0.0, dr.uniform(3 * tries, coarse=True))
             new_goal = [torch.where(shift, c, g) for c, g in zip(cand, goal)]
+            # the observation shows the goal the next action must fly to (reward and info: the old one)
+            obs = (*obs[:9], *observation_components(p, q, v, w, new_goal)[0][9:])
         dr.done()
-        new.update(state=torch.stack(s, 0), goal=torch.stack(new_goal, 0), count=count, ep=torch.stack(ep, 0))
+        new.update(state=list(s), goal=list(new_goal), count=count, ep=ep)
         out.update(
             observation=torch.stack(obs, -1),
-            reward=reward.unsqueeze(-1),
-            terminated=terminated.unsqueeze(-1),
-            truncated=truncated.unsqueeze(-1),
-            done=(terminated | truncated).unsqueeze(-1),
+            reward=reward,
+            # terminated, truncated, done, goal_reached as 0/1 floats (see module docstring)
+            flags=[_f(terminated), _f(truncated), _f(terminated | truncated), _f(reached)],
         )
         if report_info:
             out.update(
-                position=torch.stack(p, -1),
-                goal=torch.stack(goal, -1),  # the goal this step was rewarded against
-                distance=distance.unsqueeze(-1),
-                goal_reached=reached.unsqueeze(-1),
-                reward_terms=torch.stack(terms, -1),
-                episode_reward_terms=torch.stack(ep, -1),
-                episode_length=count.unsqueeze(-1),
+                position=list(p),
+                goal=list(goal),  # the goal this step was rewarded against
+                distance=distance,
+                reward_terms=terms,
+                episode_reward_terms=ep,
+                episode_length=count,
             )
         return new, out
 
     # ------------------------------------------------------------------------------------ reset
-    def reset(st: dict, mask: torch.Tensor, draws: torch.Tensor | None, start_count: torch.Tensor | None,
-              prev: dict | None):
-        dr = _Draws(draws)
-        m = mask
+    def reset(st: dict, mask: torch.Tensor, rng, start_count: torch.Tensor | None, prev: dict | None):
+        dr = _Draws(rng, reset_draws, first_row=step_draws)
+        m = mask > 0.5  # mask: [N] 0/1 floats
+        # positions (start, goal candidates) in one go: 16-bit uniforms, two per hash on the hashed stream
+        u = dr.uniform(3 * int(random_start) + 3 * tries, coarse=True)
         if random_start:
-            rng = (cfg.start_x_range, cfg.start_y_range, cfg.start_z_range)
-            start = [_lerp(lo, hi, u) for (lo, hi), u in zip(rng, dr.uniform(3))]
+            box = (cfg.start_x_range, cfg.start_y_range, cfg.start_z_range)
+            start = [_lerp(lo, hi, ui) for (lo, hi), ui in zip(box, u[:3])]
+            u = u[3:]
         else:
             start = [float(c) for c in cfg.fixed_start]
         yaw = _lerp(yaw_lo, yaw_hi, dr.uniform(1)[0]) if random_yaw else float(yaw_lo)
@@ -330,18 +411,18 @@ def make_kernels(cfg: PointToPointConfig, mixer: torch.Tensor, mixer_inv: torch.
         else:
             roll = pitch = 0.0
         quat = _quat_from_euler(roll, pitch, yaw)
-        goal_new = sample_goal(start, yaw, dr)
+        goal_new = sample_goal(start, yaw, u)
         normals = dr.normal(n_reset_normals) if n_reset_normals else []
         lin = [lin_std * normals.pop(0) for _ in range(3)] if lin_std > 0 else [0.0] * 3
         ang = [ang_std * normals.pop(0) for _ in range(3)] if ang_std > 0 else [0.0] * 3
-        old = st["state"].unbind(0)
+        old = _rows(st["state"])
         fresh = (*start, *quat, *lin, *ang)
         state = [torch.where(m, f, o) for f, o in zip(fresh, old)]
-        goal = [torch.where(m, g, o) for g, o in zip(goal_new, st["goal"].unbind(0))]
+        goal = [torch.where(m, g, o) for g, o in zip(goal_new, _rows(st["goal"]))]
         count = torch.where(m, 0 if start_count is None else start_count, st["count"])
-        ep = torch.where(m, 0.0, st["ep"])
+        ep = [torch.where(m, 0.0, e) for e in _rows(st["ep"])]
         new = dict(st)
-        new.update(state=torch.stack(state, 0), goal=torch.stack(goal, 0), count=count, ep=ep)
+        new.update(state=state, goal=goal, count=count, ep=ep)
         if body_rand:
             new["mass_scale"] = torch.where(m, _lerp(*fx.mass_range, dr.uniform(1)[0]), st["mass_scale"])
             new["inertia_scale"] = torch.where(m, _lerp(*fx.inertia_range, dr.uniform(1)[0]), st["inertia_scale"])
@@ -361,15 +442,14 @@ def make_kernels(cfg: PointToPointConfig, mixer: torch.Tensor, mixer_inv: torch.
                 mean = (c * mx - s_ * my, s_ * mx + c * my, mz)
             else:
                 mean = (mx, my, mz)
-            new["wind_mean"] = torch.stack([torch.where(m, a, o) for a, o in zip(mean, st["wind_mean"].unbind(0))], 0)
+            new["wind_mean"] = [torch.where(m, a, o) for a, o in zip(mean, _rows(st["wind_mean"]))]
             # start the OU gust in its stationary law
             gust = [fx.wind_gust_std * normals.pop(0) for _ in range(3)]
-            new["wind_gust"] = torch.stack([torch.where(m, a, o) for a, o in zip(gust, st["wind_gust"].unbind(0))], 0)
+            new["wind_gust"] = [torch.where(m, a, o) for a, o in zip(gust, _rows(st["wind_gust"]))]
         if lag_alpha > 0:
             hover = nominal_mass * gravity * (new["mass_scale"] if body_rand else 1.0)
-            old_motor = st["motor"].unbind(0)
-            new["motor"] = torch.stack([torch.where(m, hover, old_motor[0])]
-                                       + [torch.where(m, 0.0, o) for o in old_motor[1:]], 0)
+            old_motor = _rows(st["motor"])
+            new["motor"] = [torch.where(m, hover, old_motor[0])] + [torch.where(m, 0.0, o) for o in old_motor[1:]]
         if failure_on:
             u_fail, u_at, u_rotor = dr.uniform(3)
             at = (u_at * max_steps).floor().to(torch.int64).clamp_max(max_steps - 1)
@@ -381,23 +461,107 @@ def make_kernels(cfg: PointToPointConfig, mixer: torch.Tensor, mixer_inv: torch.
         p, q, v, w = state[0:3], state[3:7], state[7:10], state[10:13]
         obs, d = observation_components(p, q, v, w, goal)
         obs = torch.stack(obs, -1)
-        m1 = m.unsqueeze(-1)
-        zeros = torch.zeros_like(m1)
-        out = {"observation": obs if prev is None else torch.where(m1, obs, prev["observation"]),
-               "done": zeros, "terminated": zeros.clone(), "truncated": zeros.clone()}
+        zero = torch.zeros_like(mask)
+        reached = zero if prev is None else torch.where(m, 0.0, prev["flags"][3])
+        out = {"observation": obs if prev is None else torch.where(m.unsqueeze(-1), obs, prev["observation"]),
+               "flags": [zero, zero, zero, reached]}  # terminated, truncated, done, goal_reached
         if report_info:
-            distance = torch.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).unsqueeze(-1)
-            goal_nk = torch.stack(goal, -1)
-            out.update(position=torch.stack(p, -1), episode_reward_terms=ep.T.contiguous(),
-                       episode_length=count.unsqueeze(-1))
+            distance = torch.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+            out.update(position=list(p), episode_reward_terms=ep, episode_length=count)
             if prev is None:
-                out.update(goal=goal_nk, distance=distance, goal_reached=zeros.clone(),
-                           reward_terms=torch.zeros_like(ep.T))
+                out.update(goal=goal, distance=distance, reward_terms=[zero] * 4)
             else:
-                out.update(goal=torch.where(m1, goal_nk, prev["goal"]),
-                           distance=torch.where(m1, distance, prev["distance"]),
-                           goal_reached=prev["goal_reached"] & ~m1,
-                           reward_terms=torch.where(m1, 0.0, prev["reward_terms"]))
+                out.update(goal=[torch.where(m, g, pg) for g, pg in zip(goal, prev["goal"])],
+                           distance=torch.where(m, distance, prev["distance"]),
+                           reward_terms=[torch.where(m, 0.0, t) for t in prev["reward_terms"]])
         return new, out
 
-    return Kernels(step=step, reset=reset, commanded_wrench=commanded_wrench, step_draws=step_draws, reset_draws=reset_draws, state_keys=tuple(keys))
+    # ------------------------------------------------------------------------------------ fused
+    def step_and_reset(st: dict, action: torch.Tensor, rng):
+        """``step`` then ``reset`` of the envs it finished (``step_and_maybe_reset`` in one kernel).
+
+        Returns ``(state, step outputs, root outputs)``; the root outputs include the action with the
+        reset rows zeroed, as TorchRL's partial reset pads it.
+        """
+        step_rows = reset_rows = rng
+        if isinstance(rng, torch.Tensor):  # a block: split it; a hash stream: rows are numbered anyway
+            step_rows = None if step_draws == 0 else rng[:step_draws]
+            reset_rows = None if reset_draws == 0 else rng[step_draws:]
+        new, out = step(st, action, step_rows)
+        done = out["flags"][2]
+        new, root = reset(new, done, reset_rows, None, out)
+        root["action"] = torch.where(done.unsqueeze(-1) > 0.5, 0.0, action)
+        return new, out, root
+
+    # ------------------------------------------------------------------------------------ packing
+    # Kernel I/O is a handful of big tensors: every float input row in one [R, N] block, every int64 row in
+    # another, and the outputs likewise (new state rows first, then output rows, then the flag rows), so a
+    # compiled call allocates ~5 buffers instead of ~50 (Python-side overhead, not arithmetic, dominated).
+    fsizes = dict(state=13, goal=3, ep=4, mass_scale=1, inertia_scale=1, ttw=1, moment=1, bias=1, wind_mean=3,
+                  wind_gust=3, motor=4)
+    isizes = dict(count=1, fault_step=1, fault_rotor=1)
+    fkeys = tuple(k for k in keys if k in fsizes)
+    ikeys = tuple(k for k in keys if k in isizes)
+    out_f = (("position", 3), ("goal", 3), ("distance", 1), ("reward_terms", 4),
+             ("episode_reward_terms", 4)) if report_info else ()
+    out_i = (("episode_length", 1),) if report_info else ()
+
+    def layout(blocks):
+        """``{name: (start, stop, rows)}`` of consecutive blocks ``(prefix, [(key, rows)])``."""
+        table, i = {}, 0
+        for prefix, items in blocks:
+            for key, n in items:
+                table[prefix + key] = (i, i + n, n)
+                i += n
+        return table, i
+
+    f_state = [(k, fsizes[k]) for k in fkeys]
+    i_state = [(k, isizes[k]) for k in ikeys]
+    state_layout = (layout([("", f_state)])[0], layout([("", i_state)])[0])
+    step_layout = (
+        layout([("", f_state), ("next.", (("reward", 1),) + out_f), ("next.", (("flags", 4),))])[0],
+        layout([("", i_state), ("next.", out_i)])[0],
+    )
+    reset_layout = (layout([("", f_state), ("root.", out_f), ("root.", (("flags", 4),))])[0],
+                    layout([("", i_state), ("root.", out_i)])[0])
+    fused_layout = (
+        layout([("", f_state), ("next.", (("reward", 1),) + out_f), ("root.", out_f),
+                ("next.", (("flags", 4),)), ("root.", (("flags", 4),))])[0],
+        layout([("", i_state), ("next.", out_i), ("root.", out_i)])[0],
+    )
+
+    def unpack(f_block: torch.Tensor, i_block: torch.Tensor) -> dict:
+        st = {}
+        for block, table in zip((f_block, i_block), state_layout):
+            for key, (a, b, n) in table.items():
+                st[key] = block[a] if n == 1 else block[a:b]
+        return st
+
+    def pack(tables, parts: dict):
+        """One ``[R, N]`` tensor per dtype from ``parts`` (``{name: row or rows}``) in layout order."""
+        return tuple(torch.stack([row for key in table for row in _rows(parts[key])], 0) for table in tables)
+
+    def prefixed(prefix, d):
+        return {prefix + k: v for k, v in d.items()}
+
+    def step_packed(f_block, i_block, action, rng):
+        new, out = step(unpack(f_block, i_block), action, rng)
+        obs, bad = out.pop("observation"), out.pop("all_finite", None)
+        return (*pack(step_layout, {**new, **prefixed("next.", out)}), obs, bad)
+
+    def reset_packed(f_block, i_block, mask, rng, start_count):
+        new, out = reset(unpack(f_block, i_block), mask, rng, start_count, None)
+        obs = out.pop("observation")
+        return (*pack(reset_layout, {**new, **prefixed("root.", out)}), obs)
+
+    def fused_packed(f_block, i_block, action, rng):
+        new, out, root = step_and_reset(unpack(f_block, i_block), action, rng)
+        obs, bad, root_obs, root_action = (out.pop("observation"), out.pop("all_finite", None),
+                                          root.pop("observation"), root.pop("action"))
+        f, i = pack(fused_layout, {**new, **prefixed("next.", out), **prefixed("root.", root)})
+        return f, i, obs, root_obs, root_action, bad
+
+    return Kernels(step=step, reset=reset, step_and_reset=step_and_reset, step_packed=step_packed,
+                   reset_packed=reset_packed, fused_packed=fused_packed, commanded_wrench=commanded_wrench,
+                   unpack=unpack, pack=pack, state_layout=state_layout, step_layout=step_layout,
+                   reset_layout=reset_layout, fused_layout=fused_layout, step_draws=step_draws, reset_draws=reset_draws, state_keys=tuple(keys))

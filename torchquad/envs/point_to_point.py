@@ -19,7 +19,7 @@ time limit; ``done = terminated | truncated``. The env never auto-resets inside 
 
 from __future__ import annotations
 
-import math
+import types
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -34,6 +34,24 @@ from .config import PointToPointConfig
 __all__ = ["PointToPointEnv", "REWARD_TERM_NAMES"]
 
 REWARD_TERM_NAMES = ("lin_vel", "ang_vel", "distance_to_goal", "goal_reached")
+
+
+def _observe(position, orientation, linear_velocity, angular_velocity, goal):
+    """The 12-value body-frame observation ``[N, 12]`` from ``[N, k]`` tensors (see module docstring)."""
+    obs, _ = _step_kernel.observation_components(
+        position.unbind(-1), orientation.unbind(-1), linear_velocity.unbind(-1), angular_velocity.unbind(-1),
+        goal.unbind(-1))
+    return torch.stack(obs, -1)
+
+
+def _td(source: dict, batch_size: torch.Size, device) -> TensorDict:
+    """A TensorDict of tensors already known to have the right batch size and device (skips validation)."""
+    if _NEW_UNSAFE is not None:
+        return _NEW_UNSAFE(source, batch_size=batch_size, device=device)
+    return TensorDict(source, batch_size=batch_size, device=device)
+
+
+_NEW_UNSAFE = getattr(TensorDict, "_new_unsafe", None)  # private tensordict API: ~4x cheaper when present
 
 
 class _StateView:
@@ -52,7 +70,7 @@ class _StateView:
     def __get__(self, env, owner=None):
         if env is None:
             return self
-        t = env._st.get(self.key)
+        t = env._state_rows(self.key)
         if t is None:
             return self.neutral(env)
         if self.rows is not None:
@@ -64,13 +82,12 @@ class _StateView:
         return t
 
     def __set__(self, env, value):
-        if self.key not in env._st:
+        if env._state_rows(self.key) is None:
             raise AttributeError(f"{self.name} cannot be set: the effect is off in this env's config")
         view = self.__get__(env)
-        value = torch.as_tensor(value, dtype=view.dtype, device=view.device)
-        buf = env._st[self.key].clone()
-        env._st[self.key] = buf
-        self.__get__(env).copy_(value.expand(view.shape))
+        value = torch.as_tensor(value, dtype=view.dtype, device=view.device).expand(view.shape)
+        env._f, env._i = env._f.clone(), env._i.clone()  # never write into a block an output may share
+        self.__get__(env).copy_(value)
 
 
 def _full(shape_fn, value_fn, dtype=torch.float32):
@@ -95,9 +112,18 @@ class PointToPointEnv(EnvBase):
     TorchRL's generic implementation returns; it falls back to the generic one for anything unusual
     (hooks, partial steps, a preset ``"next"``, another device).
 
-    Randomness: each step draws one ``[K, N]`` block of uniforms from the env's generator; the rows a
-    reset needs are drawn together with the step before it (so the generic ``step`` + ``reset`` path and
-    the fused path consume the same numbers and give identical results).
+    Randomness: everything comes from the env's own ``torch.Generator`` (``seed``; :meth:`set_seed`), whose
+    state alone determines what follows (``_generator.get_state()`` checkpoints it). Within
+    :meth:`step_and_maybe_reset` the step draws, in one call, its randomness *and* that of the reset right
+    after it, so TorchRL's generic path and the fused path consume the same numbers and return identical
+    data; plain :meth:`step` / :meth:`reset` draw their own.
+    Eager kernels use a ``torch.rand`` block; compiled ones draw two int32 keys and hash their uniforms
+    inside the fused loop (:func:`torchquad.envs._step_kernel.hash_uniform`, far cheaper at large N). Both
+    are reproducible from the seed, but eager and compiled envs produce different random streams.
+
+    Outputs: ``observation`` is a contiguous ``[N, 12]`` tensor; the other ``[N, k]`` entries are views of
+    the kernel's structure-of-arrays output block (transposed, so not contiguous: use ``reshape``, not
+    ``view``, on them).
 
     State attributes (views, ``[N, k]``): ``position``, ``orientation`` (w, x, y, z), ``linear_velocity``
     (world), ``angular_velocity`` (body), ``goal``, ``step_count`` ``[N]``, ``episode_reward_terms``, and
@@ -156,14 +182,18 @@ class PointToPointEnv(EnvBase):
         self._mixer = af.mixer_matrix(**fx)
         self._mixer_inv = torch.linalg.pinv(af.mixer_matrix(dtype=torch.float64)).to(**fx)
         self._kernels = _step_kernel.make_kernels(config, self._mixer, self._mixer_inv)
-        self._st = self._initial_state()
-        self._pending_reset_draws: torch.Tensor | None = None
+        self._f, self._i = self._initial_state()  # packed float / int64 state blocks (see _step_kernel)
+        self._pending_reset_rng = None  # reset randomness drawn with the step, inside step_and_maybe_reset
+        self._in_step_and_reset = False
+        # see "Randomness" in the class docstring; the hashed stream numbers rows·N + env in int32
+        rows = self._kernels.step_draws + self._kernels.reset_draws
+        self._hash_rng = config.compile_physics and rows * n < 2 ** 31
+        self._iota = torch.arange(n, dtype=torch.int32, device=device)
         self._first_reset = True
         self._compiled: dict = {}
-        # the kwargs of the generic reset path; set by _reset
-        self._fast_path = True
+        self._fast_path = True  # False forces TorchRL's generic step_and_maybe_reset (tests compare the two)
 
-    def _initial_state(self) -> dict:
+    def _initial_state(self) -> tuple[torch.Tensor, torch.Tensor]:
         n, cfg, fx = self.num_envs, self.config, self.config.effects
         f = dict(dtype=self.dtype, device=self.device)
         state = torch.zeros(13, n, **f)
@@ -186,7 +216,25 @@ class PointToPointEnv(EnvBase):
         for key in self._kernels.state_keys:
             if key not in st:
                 st[key] = init[key]()
-        return st
+        return self._kernels.pack(self._kernels.state_layout, st)
+
+    def _state_rows(self, key: str):
+        """Rows of state ``key`` in the packed blocks (``[k, N]`` or ``[N]`` view), ``None`` if absent."""
+        for block, table in zip((self._f, self._i), self._kernels.state_layout):
+            if key in table:
+                a, b, n = table[key]
+                return block[a] if n == 1 else block[a:b]
+        return None
+
+    @property
+    def _st(self) -> dict:
+        """The state as ``{key: rows}`` views of the packed blocks."""
+        return self._kernels.unpack(self._f, self._i)
+
+    def _commit(self, f_out: torch.Tensor, i_out: torch.Tensor) -> None:
+        """Take the state rows of a kernel's output blocks as the new state."""
+        nf, ni = (sum(n for _, _, n in t.values()) for t in self._kernels.state_layout)
+        self._f, self._i = f_out[:nf], i_out[:ni]
 
     # ------------------------------------------------------------------ specs
     def _make_specs(self) -> None:
@@ -220,23 +268,49 @@ class PointToPointEnv(EnvBase):
     # ------------------------------------------------------------------ seeding / RNG
     def _set_seed(self, seed: int | None):
         self._generator.manual_seed(0 if seed is None else int(seed))
-        self._pending_reset_draws = None
+        self._pending_reset_rng = None
         return seed
 
-    def _draw(self, rows: int) -> torch.Tensor | None:
-        """One ``[rows, N]`` block of U[0, 1) draws from the env's generator (``None`` if ``rows == 0``)."""
+    def _draw(self, rows: int):
+        """The randomness of one kernel call needing ``rows`` rows of uniforms: a ``[rows, N]`` block from
+        the env's generator, or ``(keys, iota)`` for the hashed stream; ``None`` if ``rows == 0``."""
         if rows == 0:
             return None
+        if self._hash_rng:
+            keys = torch.randint(-(2 ** 31), 2 ** 31 - 1, (2,), generator=self._generator, device=self.device,
+                                 dtype=torch.int32)
+            return keys, self._iota
         return torch.rand(rows, self.num_envs, generator=self._generator, device=self.device, dtype=self.dtype)
 
+    def _split_rng(self, rng):
+        """``(step part, reset part)`` of the randomness drawn for a step."""
+        k = self._kernels
+        if rng is None or not isinstance(rng, torch.Tensor):
+            return (rng if k.step_draws else None), (rng if k.reset_draws else None)
+        return (rng[: k.step_draws] if k.step_draws else None), (rng[k.step_draws:] if k.reset_draws else None)
+
     # ------------------------------------------------------------------ kernels
+    # inductor options of the compiled kernels (CPU code generation; ignored on CUDA):
+    # * the kernels read the [N, 4] action and write the [N, 12] observation with strided accesses, and
+    #   inductor's tiling heuristic then refuses to vectorise the whole fused loop (it counts every strided
+    #   access of every fused node): ~3x slower;
+    # * realising every intermediate with more than 10 ops instead of 50 cuts the cold compile of the fused
+    #   kernel from 1.5-3 min to ~25 s (inductor re-lowers inlined expression trees for each consumer) at
+    #   no cost in speed.
+    COMPILE_OPTIONS = {"cpp.enable_tiling_heuristics": False, "realize_cpu_opcount_threshold": 10}
+
     def _kernel(self, name: str):
         """The step or reset kernel, compiled on first use when ``compile_physics`` is set."""
         fn = self._compiled.get(name)
         if fn is None:
             fn = getattr(self._kernels, name)
             if self.config.compile_physics:
-                compiled = torch.compile(fn, dynamic=False, fullgraph=True)
+                # a private copy of the code object: dynamo caches compiled graphs per code object, and the
+                # kernels of every env share one, so many envs would hit its recompile limit (and silently
+                # run eagerly); identical graphs still come from inductor's on-disk cache
+                fn = types.FunctionType(fn.__code__.replace(), fn.__globals__, fn.__name__, fn.__defaults__,
+                                        fn.__closure__)
+                compiled = torch.compile(fn, dynamic=False, fullgraph=True, options=self.COMPILE_OPTIONS)
 
                 def fn(*args, _compiled=compiled):
                     with torch.no_grad():
@@ -248,7 +322,7 @@ class PointToPointEnv(EnvBase):
     def get_state(self) -> dict[str, torch.Tensor]:
         """Copies of the simulator state: position, orientation (w,x,y,z), linear_velocity (world),
         angular_velocity (body), goal, step_count."""
-        return {key: getattr(self, key).clone() for key in self._STATE_KEYS}
+        return {key: getattr(self, key).clone(memory_format=torch.contiguous_format) for key in self._STATE_KEYS}
 
     def set_state(self, env_ids=None, **values: torch.Tensor) -> None:
         """Overwrite parts of the simulator state, e.g. ``set_state(position=p, goal=g)``.
@@ -280,20 +354,21 @@ class PointToPointEnv(EnvBase):
 
     def observe(self) -> torch.Tensor:
         """The current observation ``[N, 12]`` computed from the simulator state."""
-        s = self._st["state"].unbind(0)
-        obs, _ = _step_kernel.observation_components(s[0:3], s[3:7], s[7:10], s[10:13], self._st["goal"].unbind(0))
+        st = self._st
+        s = st["state"].unbind(0)
+        obs, _ = _step_kernel.observation_components(s[0:3], s[3:7], s[7:10], s[10:13], st["goal"].unbind(0))
         return torch.stack(obs, -1)
 
     # ------------------------------------------------------------------ resets
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         n = self.num_envs
         if tensordict is not None and "_reset" in tensordict.keys():
-            mask = tensordict.get("_reset").reshape(n).to(self.device)
+            mask = tensordict.get("_reset").reshape(n).to(device=self.device, dtype=self.dtype)
         else:
-            mask = torch.ones(n, dtype=torch.bool, device=self.device)
-        draws, self._pending_reset_draws = self._pending_reset_draws, None
-        if draws is None:
-            draws = self._draw(self._kernels.reset_draws)
+            mask = torch.ones(n, dtype=self.dtype, device=self.device)
+        rng, self._pending_reset_rng = self._pending_reset_rng, None
+        if rng is None:
+            rng = self._draw(self._kernels.reset_draws)
         if self._first_reset:
             start_count = None
             if self.config.stagger_first_episode:
@@ -301,10 +376,13 @@ class PointToPointEnv(EnvBase):
                 start_count = torch.randint(0, self.max_episode_steps, (n,), generator=self._generator,
                                             device=self.device)
             self._first_reset = False
-            self._st, out = self._kernels.reset(self._st, mask, draws, start_count, None)  # once: eager
+            fn = self._kernels.reset_packed  # once: eager
         else:
-            self._st, out = self._kernel("reset")(self._st, mask, draws, None, None)
-        return self._output_td(out)
+            fn = self._kernel("reset_packed")
+            start_count = None
+        f, i, obs = fn(self._f, self._i, mask, rng, start_count)
+        self._commit(f, i)
+        return self._output_td(self._split_outputs(self._kernels.reset_layout, f, i), "root.", obs)
 
     # ------------------------------------------------------------------ step
     def _body_params(self) -> BodyParams:
@@ -330,37 +408,57 @@ class PointToPointEnv(EnvBase):
             raise ValueError(f"action must have shape ({self.num_envs}, 4), got {tuple(action.shape)}")
         return action.to(device=self.device, dtype=self.dtype).contiguous()
 
-    def _run_step(self, action: torch.Tensor) -> dict:
-        """Advance the state by one control step; returns the step kernel's outputs. The rows of the next
-        reset are drawn with the step's own and kept for :meth:`_reset`."""
+    def _run_step(self, action: torch.Tensor) -> tuple:
+        """Advance the state by one control step; returns the step kernel's packed outputs."""
         k = self._kernels
-        draws = self._draw(k.step_draws + k.reset_draws)
-        step_draws = None if k.step_draws == 0 else draws[: k.step_draws]
-        new_st, out = self._kernel("step")(self._st, action, step_draws)
-        ok = out.pop("action_ok", None)
-        if ok is not None:
-            # raises RuntimeError here on CPU, asynchronously (device assert) on CUDA; state is unchanged on CPU
-            torch._assert_async(ok, "action contains NaN or inf (set nonfinite_actions='zero' to sanitise)")
-        self._st = new_st
-        self._pending_reset_draws = None if k.reset_draws == 0 else draws[k.step_draws:]
-        return out
+        # inside step_and_maybe_reset, also draw the randomness of the reset that may follow (as the fused
+        # path does), so both paths consume the generator identically
+        rows = k.step_draws + (k.reset_draws if self._in_step_and_reset else 0)
+        step_rng, reset_rng = self._split_rng(self._draw(rows))
+        f, i, obs, bad = self._kernel("step_packed")(self._f, self._i, action, step_rng)
+        self._check_action_ok(bad)
+        self._commit(f, i)
+        if self._in_step_and_reset:
+            self._pending_reset_rng = reset_rng
+        return f, i, obs
+
+    @staticmethod
+    def _check_action_ok(all_finite: torch.Tensor | None) -> None:
+        if all_finite is not None:  # a 0-d float, 1.0 when every action entry is finite
+            # RuntimeError here on CPU (before the state is committed); a device-side assert on CUDA
+            torch._assert_async(all_finite, "action contains NaN or inf (set nonfinite_actions='zero' to sanitise)")
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        out = self._run_step(self._checked_action(tensordict))
-        return self._output_td(out, reward=True)
+        f, i, obs = self._run_step(self._checked_action(tensordict))
+        return self._output_td(self._split_outputs(self._kernels.step_layout, f, i), "next.", obs)
 
     _INFO_KEYS = ("position", "goal", "distance", "goal_reached", "reward_terms", "episode_reward_terms",
                   "episode_length")
 
-    def _output_td(self, out: dict, reward: bool = False) -> TensorDictBase:
-        bs, dev = self.batch_size, self.device
-        d = {"observation": out["observation"], "done": out["done"], "terminated": out["terminated"],
-             "truncated": out["truncated"]}
-        if reward:
-            d["reward"] = out["reward"]
+    def _split_outputs(self, layout: tuple, f: torch.Tensor, i: torch.Tensor) -> dict:
+        """``{name: [N, k] view}`` of every block of a kernel's packed outputs (two ``split`` calls), plus
+        ``{prefix + "flags"}`` as four bool ``[N, 1]`` views (terminated, truncated, done, goal_reached)."""
+        parts = {}
+        for block, table in zip((f, i), layout):
+            parts.update(zip(table, block.T.split([n for _, _, n in table.values()], dim=1)))
+        flag_keys = [k for k in layout[0] if k.endswith("flags")]
+        a, b = layout[0][flag_keys[0]][0], layout[0][flag_keys[-1]][1]  # flag rows are adjacent
+        flags = f[a:b].bool().T.split(1, dim=1)  # .bool(): one cheap op; `!= 0` is ~8x slower on CPU
+        for j, key in enumerate(flag_keys):
+            parts[key] = flags[4 * j:4 * j + 4]
+        return parts
+
+    def _output_td(self, parts: dict, prefix: str, obs: torch.Tensor) -> TensorDictBase:
+        """The TensorDict of the outputs named ``prefix + key`` (see :meth:`_split_outputs`)."""
+        terminated, truncated, done, reached = parts[prefix + "flags"]
+        d = {"observation": obs, "done": done, "terminated": terminated, "truncated": truncated}
+        if prefix == "next.":
+            d["reward"] = parts["next.reward"]
         if self.config.report_info:
-            d["info"] = TensorDict({k: out[k] for k in self._INFO_KEYS}, batch_size=bs, device=dev)
-        return TensorDict(d, batch_size=bs, device=dev)
+            info = {k: parts[prefix + k] for k in self._INFO_KEYS if k != "goal_reached"}
+            info["goal_reached"] = reached
+            d["info"] = _td(info, self.batch_size, self.device)
+        return _td(d, self.batch_size, self.device)
 
     # ------------------------------------------------------------------ fused step + partial reset
     def _fast_path_ok(self, tensordict: TensorDictBase) -> bool:
@@ -380,17 +478,36 @@ class PointToPointEnv(EnvBase):
         )
 
     def _step_and_maybe_reset(self, tensordict: TensorDictBase) -> tuple[TensorDictBase, TensorDictBase]:
-        """:meth:`EnvBase.step_and_maybe_reset` without its generic overhead: one step kernel, one reset
-        kernel on the done envs (``torch.where``, no host sync), two TensorDicts. Returns exactly what the
-        generic implementation returns (tested); falls back to it when :meth:`_fast_path_ok` is false."""
+        """:meth:`EnvBase.step_and_maybe_reset` without its generic overhead: one kernel steps all envs and
+        resets the ones that finished (``torch.where``, no host sync); two TensorDicts. Returns exactly
+        what the generic implementation returns (tested); falls back to it when :meth:`_fast_path_ok` is
+        false."""
         if not self._fast_path_ok(tensordict):
-            return super()._step_and_maybe_reset(tensordict)
-        out = self._run_step(self._checked_action(tensordict))
-        draws, self._pending_reset_draws = self._pending_reset_draws, None
-        if self._first_reset:  # never reset yet: the episodes that just ended restart unstaggered
-            self._first_reset = False
-        self._st, root_out = self._kernel("reset")(self._st, out["done"].view(self.num_envs), draws, None, out)
-        tensordict.set("next", self._output_td(out, reward=True))
+            self._in_step_and_reset = True
+            try:
+                return super()._step_and_maybe_reset(tensordict)
+            finally:  # the pre-drawn reset randomness never outlives the call: the generator state is all
+                self._in_step_and_reset = False
+                self._pending_reset_rng = None
+        action = self._checked_action(tensordict)
+        k = self._kernels
+        rng = self._draw(k.step_draws + k.reset_draws)
+        f, i, obs, root_obs, root_action, bad = self._kernel("fused_packed")(self._f, self._i, action, rng)
+        self._check_action_ok(bad)
+        self._commit(f, i)
+        self._pending_reset_rng = None
+        self._first_reset = False
+        parts = self._split_outputs(k.fused_layout, f, i)
+        tensordict.set("next", self._output_td(parts, "next.", obs))
         root = self._step_mdp(tensordict)
-        root.update(self._output_td(root_out))
+        reset_td = self._output_td(parts, "root.", root_obs)
+        if action is tensordict.get("action"):  # else (converted dtype/device) padded below like the rest
+            reset_td.set("action", root_action)
+        # TorchRL's partial reset pads the root entries that the reset does not produce (policy outputs)
+        # with zeros in the reset rows: do the same so both paths return identical data.
+        extra = root.exclude(*reset_td.keys())
+        if not extra.is_empty():
+            done = parts["next.flags"][2]
+            reset_td.update(extra.apply(lambda x: torch.where(done.view(-1, *(1,) * (x.ndim - 1)), 0, x)))
+        root.update(reset_td)
         return tensordict, root
