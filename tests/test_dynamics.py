@@ -413,9 +413,6 @@ def test_angular_speed_bound_under_huge_torque(integrator):
         assert np.all((w_dir * alpha).sum(-1) > 0.999)
 
 
-@pytest.mark.xfail(reason="dynamics.step clamps |w| only after the orientation update, so a body held at the "
-                          "bound turns at |w + alpha dt| (104 rad/s for the seed's 0.01 N·m on a Crazyflie), "
-                          "not at the 100 rad/s it reports (PhysX clamps before integrating the pose)", strict=False)
 def test_orientation_turns_at_the_bounded_rate():
     params = D.body_params(CF, dtype=torch.float64)
     state = make_state(1, torch.float64, omega=[100.0, 0.0, 0.0])

@@ -383,8 +383,6 @@ def _observation_is_current(env, out) -> bool:
     return torch.allclose(out["next", "observation"], env.observe(), atol=1e-6)
 
 
-@pytest.mark.xfail(strict=True, reason="env bug: the step kernel (_step_kernel.make_kernels.step) returns the "
-                   "observation computed with the old goal after it moved the goal, so it lags env.observe()")
 def test_observation_after_goal_shift_shows_the_new_goal():
     n = 4
     env = make_env(n, goal_shift_interval_s=0.04)  # every 2 steps
@@ -416,8 +414,6 @@ def test_waypoints_advance_when_the_goal_condition_holds():
     assert not out["next", "info", "goal_reached"][:2].any()
 
 
-@pytest.mark.xfail(strict=True, reason="env bug: as for goal shifts, the step that advances a waypoint "
-                   "returns an observation of the old goal")
 def test_observation_after_waypoint_advance_shows_the_new_goal():
     n = 2
     env = make_env(n, waypoints=True)
@@ -449,15 +445,9 @@ def test_observation_after_waypoint_advance_shows_the_new_goal():
         (dict(inertia_range=(0.0, 1.0)), "inertia_range"),
         (dict(thrust_to_weight_range=(float("nan"), 1.0)), "thrust_to_weight_range"),
         (dict(moment_scale_range=(1.0, 100.0)), "moment_scale_range"),
-        pytest.param(dict(wind_mean=(float("nan"), 0.0, 0.0), drag=(0.01, 0.01, 0.01)), "wind_mean",
-                     marks=pytest.mark.xfail(strict=True, reason="config bug: wind_mean is not checked for "
-                                             "finiteness; NaN wind is accepted and NaNs the physics")),
-        pytest.param(dict(wind_mean=(1.0, 0.0), drag=(0.01, 0.01, 0.01)), "wind_mean",
-                     marks=pytest.mark.xfail(strict=True, reason="config bug: wind_mean's length is not "
-                                             "checked; a 2-vector fails later with an unrelated RuntimeError")),
-        pytest.param(dict(drag=(float("inf"), 0.0, 0.0)), "drag",
-                     marks=pytest.mark.xfail(strict=True, reason="config bug: drag is only checked for >= 0, "
-                                             "so inf passes")),
+        (dict(wind_mean=(float("nan"), 0.0, 0.0), drag=(0.01, 0.01, 0.01)), "wind_mean"),
+        (dict(wind_mean=(1.0, 0.0), drag=(0.01, 0.01, 0.01)), "wind_mean"),
+        (dict(drag=(float("inf"), 0.0, 0.0)), "drag"),
     ],
 )
 def test_invalid_effects_raise_naming_the_parameter(kwargs, name):

@@ -222,7 +222,8 @@ def step(
     if integrator == "semi_implicit_euler":
         _, _, accel, alpha = _derivatives(q, v, w, *args)
         v_new = v + accel * dt
-        w_new = w + alpha * dt
+        # bound the rate before it turns the body (as PhysX does), so the pose moves at the reported rate
+        w_new = _limit_angular_velocity(w + alpha * dt, dt, max_angular_speed, angular_damping)
         p_new = p + v_new * dt
         # Exact rotation by the new body rate over dt: q ⊗ exp(ω dt / 2); sinc keeps ω → 0 finite.
         half = 0.5 * dt * w_new
@@ -239,9 +240,9 @@ def step(
         q_new = q + sixth * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
         v_new = v + sixth * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
         w_new = w + sixth * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
+        w_new = _limit_angular_velocity(w_new, dt, max_angular_speed, angular_damping)
     else:
         raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
-    w_new = _limit_angular_velocity(w_new, dt, max_angular_speed, angular_damping)
     return RigidBodyState(p_new, _normalize(q_new), v_new, w_new)
 
 
@@ -497,7 +498,7 @@ def step_components(
     if c.integrator == "semi_implicit_euler":
         acc, alpha = _derivatives_soa(q, v, w, *args)
         v = tuple(vi + ai * dt for vi, ai in zip(v, acc))
-        w = tuple(wi + ai * dt for wi, ai in zip(w, alpha))
+        w = _limit_soa(tuple(wi + ai * dt for wi, ai in zip(w, alpha)), c)  # bound before turning
         p = tuple(pi + vi * dt for pi, vi in zip(p, v))
         hx, hy, hz = (0.5 * dt) * w[0], (0.5 * dt) * w[1], (0.5 * dt) * w[2]
         angle = torch.sqrt(hx * hx + hy * hy + hz * hz)
@@ -533,10 +534,9 @@ def step_components(
             return tuple(x[i] + sixth * (k1[j][i] + 2.0 * k2[j][i] + 2.0 * k3[j][i] + k4[j][i])
                          for i in range(len(x)))
 
-        p, q, v, w = comb(p, 0), comb(q, 1), comb(v, 2), comb(w, 3)
+        p, q, v, w = comb(p, 0), comb(q, 1), comb(v, 2), _limit_soa(comb(w, 3), c)
     else:
         raise ValueError(f"integrator must be one of {INTEGRATORS}, got {c.integrator!r}")
-    w = _limit_soa(w, c)
     return (*p, *_normalize_soa(*q), *v, *w)
 
 

@@ -99,7 +99,10 @@ class EffectsConfig:
         _check_range("effects.thrust_bias_range", self.thrust_bias_range, 0.0, 2.0)
         _check("effects.wind_gust_std", self.wind_gust_std >= 0, ">= 0 (m/s)", self.wind_gust_std)
         _check("effects.wind_gust_tau", self.wind_gust_tau > 0, "> 0 (s)", self.wind_gust_tau)
-        _check("effects.drag", len(self.drag) == 3 and all(d >= 0 for d in self.drag), "3 values >= 0", self.drag)
+        _check("effects.wind_mean", len(self.wind_mean) == 3 and all(math.isfinite(w) for w in self.wind_mean),
+               "3 finite values (m/s)", self.wind_mean)
+        _check("effects.drag", len(self.drag) == 3 and all(math.isfinite(d) and d >= 0 for d in self.drag),
+               "3 finite values >= 0 (N·s/m)", self.drag)
         _check("effects.motor_time_constant", 0 <= self.motor_time_constant <= 1, "in [0, 1] s",
                self.motor_time_constant)
         _check("effects.rotor_failure_prob", 0 <= self.rotor_failure_prob <= 1, "in [0, 1]", self.rotor_failure_prob)
