@@ -4,32 +4,7 @@
 ``export_policy(deterministic_policy_module(actor), out_dir)``. See :mod:`recipes.export.export`.
 """
 
-from .export import (
-    ACTION_DIM,
-    OBS_DIM,
-    CPolicy,
-    FoldedMLP,
-    compile_c_library,
-    export_c,
-    export_onnx,
-    export_policy,
-    export_torchscript,
-    fold_policy,
-    sample_observations,
-    verify_export,
-)
+from . import export as _export
+from .export import *  # noqa: F401,F403 - the package's API is the module's __all__
 
-__all__ = [
-    "export_policy",
-    "export_torchscript",
-    "export_onnx",
-    "export_c",
-    "compile_c_library",
-    "CPolicy",
-    "FoldedMLP",
-    "fold_policy",
-    "sample_observations",
-    "verify_export",
-    "OBS_DIM",
-    "ACTION_DIM",
-]
+__all__ = list(_export.__all__)
