@@ -59,8 +59,9 @@ class OptimConfig:
     schedule: str = "adaptive_kl"    # "adaptive_kl" | "constant" | "linear"
     desired_kl: float = 0.01
     # > 0: anneal the adaptive-KL target geometrically from desired_kl to this value over the run
-    # (progress = the larger of frames / total_frames and train time / max_train_seconds). Smaller policy
-    # steps late in training stop the hover point from wandering between updates.
+    # (progress = the larger of frames / total_frames and train time / max_train_seconds). Meant to stop the
+    # hover point wandering between updates; measured on the fast preset it slowed learning so much that
+    # 2 of 2 seeds never succeeded within 45 s (annealing to 5e-4), so it is off in every preset.
     desired_kl_final: float = 0.0
     lr_min: float = 1e-5
     lr_max: float = 1e-2
