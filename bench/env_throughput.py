@@ -152,7 +152,7 @@ def main(args) -> dict:
           f"{__import__('tensordict').__version__}; {args.repeats} repeats of ~{args.seconds:.2f} s, "
           f"median{' (min in --json)' if args.json else ''}; decimation {cfg.decimation} x {cfg.physics_dt * 1e3:.0f} ms substeps, "
           f"{cfg.integrator}; inductor cache {'fresh (--cold)' if args.cold else 'as found'}\n", flush=True)
-    rows, compile_times, results = [], [], {}
+    compile_times, results = [], {}
     for n in args.sizes:
         res = {}
         for name, (fn, first) in physics_cases(n, cfg, compile_).items():

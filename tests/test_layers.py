@@ -48,8 +48,11 @@ def test_no_module_imports_a_layer_above_it():
     assert not violations, violations
 
 
-def test_the_checker_sees_relative_and_absolute_imports(tmp_path):
+def test_the_checker_sees_relative_and_absolute_imports():
     probe = PACKAGE / "frames.py"
     assert "torch" in _imports(probe)
-    envs = PACKAGE / "envs" / "point_to_point.py"
-    assert any(m.startswith("torchquad.dynamics") or m == "torchquad" for m in _imports(envs))
+    # `from ..airframe import x` (two dots) and `from . import _step_kernel` (a module by name)
+    assert "torchquad.airframe" in _imports(PACKAGE / "transforms" / "delay.py")
+    assert "torchquad.envs._step_kernel" in _imports(PACKAGE / "envs" / "point_to_point.py")
+    # and a breach is reported: a frames module importing the env layer would sit above its own layer
+    assert _layer_of("torchquad.envs.point_to_point") > LAYER["frames"]

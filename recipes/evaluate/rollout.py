@@ -25,7 +25,8 @@ from .metrics import Trajectories
 __all__ = ["rollout_episodes", "make_eval_env", "as_obs_policy"]
 
 
-def _base_env(env):
+def base_env(env):
+    """The innermost env under any TorchRL ``TransformedEnv`` wrappers."""
     while hasattr(env, "base_env"):
         env = env.base_env
     return env
@@ -84,7 +85,7 @@ def rollout_episodes(
     if int(num_episodes) < 1:
         raise ValueError(f"num_episodes must be >= 1, got {num_episodes!r}")
     env = make_eval_env(env_config, num_episodes, seed, transforms)
-    base = _base_env(env)
+    base = base_env(env)
     horizon = int(max_steps) if max_steps is not None else int(base.max_episode_steps)
     was_training = policy.training if isinstance(policy, nn.Module) else None
     if was_training:

@@ -31,9 +31,10 @@ from torchrl.collectors import Collector
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
+from recipes.evaluate.rollout import base_env
 from torchquad.envs import REWARD_TERM_NAMES, PointToPointEnv
 
-from .checkpoint import CheckpointError, find_checkpoint, load_checkpoint, save_checkpoint
+from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from .config import TrainConfig, config_to_dict, make_config
 from .models import deterministic_policy_module, make_actor_critic
 
@@ -71,10 +72,6 @@ def make_env(cfg: TrainConfig):
 
         env = TransformedEnv(env, Compose(*transforms))
     return env
-
-
-def _base_env(env) -> PointToPointEnv:
-    return env.base_env if hasattr(env, "base_env") else env
 
 
 def make_models(cfg: TrainConfig, env):
@@ -260,7 +257,7 @@ def main(cfg: TrainConfig) -> dict:
         lr = state["lr"]
         frames_done, iteration, train_time = state["frames"], state["iteration"], state["train_time_s"]
         torch.set_rng_state(state["rng"]["torch"])
-        _base_env(env)._generator.set_state(state["rng"]["env"])
+        base_env(env)._generator.set_state(state["rng"]["env"])
         resumed = True
     (run_dir / "config.json").write_text(json.dumps(config_to_dict(cfg), indent=2, default=str))
 
@@ -295,7 +292,7 @@ def main(cfg: TrainConfig) -> dict:
             "frames": frames_done,
             "iteration": iteration,
             "train_time_s": train_time,
-            "rng": {"torch": torch.get_rng_state(), "env": _base_env(env)._generator.get_state()},
+            "rng": {"torch": torch.get_rng_state(), "env": base_env(env)._generator.get_state()},
         })
 
     evals: list[dict] = []

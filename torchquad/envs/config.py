@@ -208,7 +208,7 @@ class PointToPointConfig:
         for name in ("start_z_range", "goal_z_range"):
             _check_range(name, getattr(self, name), self.min_height, self.max_height)
         _check("fixed_start", self.min_height < self.fixed_start[2] < self.max_height,
-               f"a point with min_height < z < max_height", self.fixed_start)
+               "a point with min_height < z < max_height", self.fixed_start)
         _check("min_start_goal_distance", self.min_start_goal_distance >= 0, ">= 0 (m)", self.min_start_goal_distance)
         _check("start_tilt_max", 0 <= self.start_tilt_max <= math.pi, "in [0, pi] rad", self.start_tilt_max)
         _check_range("start_yaw_range", self.start_yaw_range, -math.pi, math.pi)

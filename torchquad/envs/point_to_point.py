@@ -26,22 +26,12 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from .. import dynamics
-from ..dynamics import BodyParams
 from . import _step_kernel
 from .config import PointToPointConfig
 
 __all__ = ["PointToPointEnv", "REWARD_TERM_NAMES"]
 
 REWARD_TERM_NAMES = ("lin_vel", "ang_vel", "distance_to_goal", "goal_reached")
-
-
-def _observe(position, orientation, linear_velocity, angular_velocity, goal):
-    """The 12-value body-frame observation ``[N, 12]`` from ``[N, k]`` tensors (see module docstring)."""
-    obs, _ = _step_kernel.observation_components(
-        position.unbind(-1), orientation.unbind(-1), linear_velocity.unbind(-1), angular_velocity.unbind(-1),
-        goal.unbind(-1))
-    return torch.stack(obs, -1)
 
 
 def _td(source: dict, batch_size: torch.Size, device) -> TensorDict:
@@ -178,7 +168,6 @@ class PointToPointEnv(EnvBase):
 
         af = config.airframe
         fx = dict(dtype=self.dtype, device=device)
-        self._nominal = dynamics.body_params(af, drag=config.effects.drag, **fx)
         self._mixer = af.mixer_matrix(**fx)
         self._mixer_inv = torch.linalg.pinv(af.mixer_matrix(dtype=torch.float64)).to(**fx)
         self._kernels = _step_kernel.make_kernels(config, self._mixer, self._mixer_inv)
@@ -385,23 +374,6 @@ class PointToPointEnv(EnvBase):
         return self._output_td(self._split_outputs(self._kernels.reset_layout, f, i), "root.", obs)
 
     # ------------------------------------------------------------------ step
-    def _body_params(self) -> BodyParams:
-        """Mass properties in use (per env when domain randomisation is on)."""
-        if not self.config.effects.randomizes_body:
-            return self._nominal
-        nom = self._nominal
-        s = self.inertia_scale.unsqueeze(-1)
-        return BodyParams(nom.mass * self.mass_scale, nom.inertia * s, nom.inertia_inv / s, nom.drag)
-
-    def _commanded_wrench(self, action: torch.Tensor) -> torch.Tensor:
-        """``[N, 4]`` (F, τx, τy, τz) the action commands now, with thrust bias/noise and rotor faults applied
-        (before the motor lag). Draws fresh thrust noise from the env's generator."""
-        noise = None
-        if self.config.effects.thrust_noise_std > 0:
-            noise = torch.randn(self.num_envs, generator=self._generator, device=self.device, dtype=self.dtype)
-        thrust, torque = self._kernels.commanded_wrench(self._st, action.clamp(-1.0, 1.0), noise)
-        return torch.stack((thrust, *torque), -1)
-
     def _checked_action(self, tensordict: TensorDictBase) -> torch.Tensor:
         action = tensordict.get("action")
         if action.shape != (self.num_envs, 4):
