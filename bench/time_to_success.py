@@ -103,8 +103,8 @@ def main_cli() -> None:
             results.append(r)
             f = r["final"]
             print(f"{preset} seed {seed}: 90% at {_fmt(r['t90_s'])} s, 95% at {_fmt(r['t95_s'])} s, "
-                  f"2 cm at {_fmt(r['t2cm_s'])} s; final success {f.get('success_rate', float('nan')):.3f}, "
-                  f"median dist {f.get('final_distance_median', float('nan')):.4f} m", flush=True)
+                  f"2 cm at {_fmt(r['t2cm_s'])} s; final success {_fmt(f.get('success_rate'), '{:.3f}')}, "
+                  f"median dist {_fmt(f.get('final_distance_median'), '{:.4f}')} m", flush=True)
 
     header = ("| preset | seed | s to 90 % | steps to 90 % | s to 95 % | steps to 95 % | s to ≤2 cm | final success "
               "| final dist median (m) | p95 (m) | offset (m) | drift RMS (m) | overshoot (m) | time to reach (s) "
@@ -116,10 +116,10 @@ def main_cli() -> None:
         f = r["final"]
         print(f"| {r['preset']} | {r['seed']} | {_fmt(r['t90_s'])} | {_fmt(r['steps90'], '{:,}')} | "
               f"{_fmt(r['t95_s'])} | {_fmt(r['steps95'], '{:,}')} | {_fmt(r['t2cm_s'])} | "
-              f"{f.get('success_rate', float('nan')):.3f} | {f.get('final_distance_median', float('nan')):.4f} | "
-              f"{f.get('final_distance_p95', float('nan')):.4f} | {f.get('steady_state_offset', float('nan')):.4f} | "
-              f"{f.get('hover_drift_rms', float('nan')):.4f} | {f.get('overshoot_mean', float('nan')):.4f} | "
-              f"{f.get('time_to_reach_mean', float('nan')):.2f} | {r['train_s']:.1f} | {r['frames']:,} |")
+              f"{_fmt(f.get('success_rate'), '{:.3f}')} | {_fmt(f.get('final_distance_median'), '{:.4f}')} | "
+              f"{_fmt(f.get('final_distance_p95'), '{:.4f}')} | {_fmt(f.get('steady_state_offset'), '{:.4f}')} | "
+              f"{_fmt(f.get('hover_drift_rms'), '{:.4f}')} | {_fmt(f.get('overshoot_mean'), '{:.4f}')} | "
+              f"{_fmt(f.get('time_to_reach_mean'), '{:.2f}')} | {r['train_s']:.1f} | {r['frames']:,} |")
     print()
     medians = {}
     for preset in args.presets:

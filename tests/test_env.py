@@ -65,7 +65,7 @@ def test_check_env_specs(report_info):
     assert out["next", "reward"].shape == (8, 1) and out["next", "done"].dtype == torch.bool
     if report_info:
         assert out["next", "info", "reward_terms"].shape == (8, len(env.reward_term_names))
-        assert env.reward_term_names == ("lin_vel", "ang_vel", "distance_to_goal", "goal_reached")
+        assert env.reward_term_names == ("lin_vel", "ang_vel", "distance_to_goal", "goal_reached", "precision")
 
 
 def test_episode_length_settings():
@@ -153,17 +153,21 @@ def _reward_env(**overrides):
     return env, env.step(act(3, a0=-1.0))["next"]
 
 
-def _expected_terms(goal_bonus):
+def _expected_terms(goal_bonus, precision=0.0, precision_scale=0.1):
     dt = 0.02
+
+    def prec(d):
+        return dt * precision * (1.0 - math.tanh(d / precision_scale))
+
     # env 0: moves 0.02 s at (0.3, 0, 0.4) m/s, spins at 2 rad/s about z (a principal axis: no precession)
     d0 = math.hypot(1.0 - 0.3 * dt, 0.4 * dt)
-    e0 = [dt * -0.05 * 0.25, dt * -0.01 * 4.0, dt * 15.0 * (1.0 - math.tanh(d0 / 0.8)), 0.0]
+    e0 = [dt * -0.05 * 0.25, dt * -0.01 * 4.0, dt * 15.0 * (1.0 - math.tanh(d0 / 0.8)), 0.0, prec(d0)]
     # env 1: 0.099 m from the goal at 0.05 m/s: inside 0.2 m and below 0.1 m/s, the goal counts as reached
     d1 = 0.1 - 0.05 * dt
-    e1 = [dt * -0.05 * 0.05 ** 2, 0.0, dt * 15.0 * (1.0 - math.tanh(d1 / 0.8)), dt * goal_bonus]
+    e1 = [dt * -0.05 * 0.05 ** 2, 0.0, dt * 15.0 * (1.0 - math.tanh(d1 / 0.8)), dt * goal_bonus, prec(d1)]
     # env 2: as close, but at 0.3 m/s: too fast to count as reached
     d2 = 0.1 - 0.3 * dt
-    e2 = [dt * -0.05 * 0.3 ** 2, 0.0, dt * 15.0 * (1.0 - math.tanh(d2 / 0.8)), 0.0]
+    e2 = [dt * -0.05 * 0.3 ** 2, 0.0, dt * 15.0 * (1.0 - math.tanh(d2 / 0.8)), 0.0, prec(d2)]
     return torch.tensor([e0, e1, e2]), torch.tensor([d0, d1, d2])
 
 
@@ -175,6 +179,18 @@ def test_reward_terms_hand_computed():
     torch.testing.assert_close(nxt["info", "distance"][:, 0], dist, rtol=1e-5, atol=1e-7)
     assert nxt["info", "goal_reached"].view(-1).tolist() == [False, True, False]
     torch.testing.assert_close(nxt["observation"][0, 3:6], torch.tensor([0.0, 0.0, 2.0]))
+
+
+def test_precision_term_hand_computed_and_off_by_default():
+    assert PointToPointConfig().reward.precision == 0.0  # the default reward is the paper's
+    _, off = _reward_env()
+    assert (off["info", "reward_terms"][:, 4] == 0.0).all()
+    env, nxt = _reward_env(reward={"precision": 20.0, "precision_scale": 0.05})
+    terms, _ = _expected_terms(goal_bonus=10.0, precision=20.0, precision_scale=0.05)
+    torch.testing.assert_close(nxt["info", "reward_terms"], terms, rtol=1e-5, atol=1e-7)
+    torch.testing.assert_close(nxt["reward"][:, 0], terms.sum(-1), rtol=1e-5, atol=1e-7)
+    # sharper than the paper's term: the env 1 m away gets almost nothing, the one 0.1 m away a lot
+    assert terms[0, 4] < 1e-8 and terms[1, 4] > 0.02 * 20.0 * 0.03
 
 
 def test_reward_without_bonus_is_isaac_labs():
@@ -214,7 +230,7 @@ def test_actions_are_clamped():
 def test_episode_reward_terms_accumulate():
     env = make_env(4)
     td = env.reset()
-    total = torch.zeros(4, 4)
+    total = torch.zeros(4, len(env.reward_term_names))
     for t in range(1, 6):
         td["action"] = torch.rand(4, 4) * 0.2 - 0.1
         nxt = env.step(td)["next"]
@@ -534,6 +550,8 @@ def test_wrong_action_shape_raises(shape):
         (dict(start_mode="somewhere"), "start_mode"),
         (dict(nonfinite_actions="ignore"), "nonfinite_actions"),
         (dict(max_angular_speed=-1.0), "max_angular_speed"),
+        (dict(reward={"precision_scale": 0.0}), "reward.precision_scale"),
+        (dict(reward={"precision": float("inf")}), "reward.precision"),
     ],
 )
 def test_bad_config_raises_naming_the_parameter(overrides, name):

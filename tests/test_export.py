@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import shutil
 import warnings
@@ -24,10 +25,12 @@ HAS_CC = any(shutil.which(c) for c in ("cc", "gcc", "clang"))
 N_OBS = 4096
 
 
-def make_policy(hidden=(64, 64), activation="relu", normalize=True, seed=0) -> nn.Module:
+def make_policy(hidden=(64, 64), activation="relu", normalize=True, seed=0, goal_log_scale=0.0) -> nn.Module:
     """A random actor with non-trivial normalisation statistics and O(1) outputs."""
     torch.manual_seed(seed)
-    actor, _, norm = make_actor_critic(actor_hidden=hidden, activation=activation, normalize_observations=normalize)
+    actor, _, encoder = make_actor_critic(actor_hidden=hidden, activation=activation,
+                                          normalize_observations=normalize, goal_log_scale=goal_log_scale)
+    norm = encoder.norm
     g = torch.Generator().manual_seed(seed + 1)
     with torch.no_grad():
         norm.mean.copy_(torch.randn(12, generator=g) * 0.5)
@@ -62,12 +65,17 @@ def test_test_data_exercises_the_policy(obs):
 
 
 @pytest.mark.parametrize(
-    "hidden,activation,normalize",
-    [((128, 128), "relu", True), ((32, 48, 16), "elu", True), ((40,), "tanh", True), ((64, 64), "elu", False)],
-    ids=["relu-2x128", "elu-3-layers", "tanh-1-layer", "elu-no-norm"],
+    "hidden,activation,normalize,goal_log_scale",
+    [((128, 128), "relu", True, 0.0), ((32, 48, 16), "elu", True, 0.0), ((40,), "tanh", True, 0.0),
+     ((64, 64), "elu", False, 0.0), ((64, 64), "relu", True, 0.05), ((32,), "tanh", False, 0.2)],
+    ids=["relu-2x128", "elu-3-layers", "tanh-1-layer", "elu-no-norm", "relu-goal-log", "tanh-goal-log-no-norm"],
 )
-def test_exports_match_torch(tmp_path, obs, hidden, activation, normalize):
-    policy = make_policy(hidden, activation, normalize)
+def test_exports_match_torch(tmp_path, obs, hidden, activation, normalize, goal_log_scale):
+    policy = make_policy(hidden, activation, normalize, goal_log_scale=goal_log_scale)
+    if goal_log_scale:  # the features must matter, or this case would not test their export
+        plain = copy.deepcopy(policy)
+        plain.features.scale = 0.0
+        assert (reference(plain, obs) - reference(policy, obs)).abs().max() > 0.1
     ref = reference(policy, obs)
     tol = tolerance(ref)
     files = export_policy(policy, tmp_path, verify=False)
@@ -93,6 +101,7 @@ def test_exports_match_torch(tmp_path, obs, hidden, activation, normalize):
     # folded normalisation (the C export's network, in torch)
     folded = fold_policy(policy)
     assert (folded.input_lo is not None) == normalize
+    assert folded.goal_log_scale == goal_log_scale
     assert (reference(folded.to_module(), obs) - ref).abs().max().item() <= tol
 
     # C, compiled with the system compiler, called through ctypes
@@ -132,7 +141,8 @@ def test_export_policy_verifies_and_writes_metadata(tmp_path):
     assert {"torchscript", "onnx", "folded"} <= set(errors) and all(v <= 1e-5 for v in errors.values())
     if HAS_CC:
         assert "c" in errors
-    assert meta["architecture"] == {"widths": [12, 32, 32, 4], "activations": ["tanh", "tanh", "none"]}
+    assert meta["architecture"] == {"widths": [12, 32, 32, 4], "activations": ["tanh", "tanh", "none"],
+                                    "goal_log_scale": 0.0}
     assert meta["normalization"]["folded_into_first_layer"] is True
     assert meta["config"] == {"run": "x"}
     assert meta["interface"]["control_rate_hz"] == 50
@@ -157,7 +167,9 @@ def test_cli_exports_a_checkpoint(tmp_path, capsys):
 
     model = {"actor_hidden": [32, 32], "critic_hidden": [32, 32], "activation": "elu", "init_std": 1.0,
              "normalize_observations": True}
-    actor, critic, norm = checkpoint.build_actor_critic_from_config({"model": model})
+    # a model section written before goal_log_scale existed still loads (as scale 0)
+    actor, critic, encoder = checkpoint.build_actor_critic_from_config({"model": model})
+    norm = encoder.norm
     with torch.no_grad():
         norm.mean.uniform_(-1, 1)
         norm.var.uniform_(0.2, 2.0)

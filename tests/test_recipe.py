@@ -55,7 +55,13 @@ def test_presets_carry_the_documented_numbers():
     assert set(PRESETS) == {"paper", "isaaclab", "fast", "fast_dr"}
     dr = make_config(["preset=fast_dr"])
     assert dr.env.effects.randomizes_body and dr.env.effects.wind_enabled and dr.env.effects.thrust_noise_std > 0
-    assert make_config(["preset=fast"]).env.effects == type(dr.env.effects)()  # fast itself is clean
+    fast = make_config(["preset=fast"])
+    assert fast.env.effects == type(dr.env.effects)()  # fast itself is clean
+    # fast: the paper's task and interface with a precision term in the training reward, log goal features
+    # and lambda 0.99 (README, Results); the paper preset keeps the paper's reward and encoding
+    assert fast.env.reward.precision == 20.0 and fast.env.reward.precision_scale == 0.1
+    assert fast.model.goal_log_scale == 0.05 and fast.loss.lmbda == 0.99 and fast.env.num_envs == 1024
+    assert paper.env.reward.precision == 0.0 and paper.model.goal_log_scale == 0.0 and paper.loss.lmbda == 0.95
 
 
 def test_sim2real_section_wraps_the_training_env_in_transforms():

@@ -16,7 +16,9 @@ clamp to [-1, 1]). Files written to ``out_dir`` (``name`` defaults to ``"policy"
 Folding: ``RunningNorm`` computes ``clamp((x - μ) / s, -c, c)`` with ``s = sqrt(var + eps)``. Since ``s > 0``
 this equals ``(clamp(x, μ - c·s, μ + c·s) - μ) / s``, so the C code clamps the raw observation to per-input
 bounds and the first layer becomes ``W' = W / s``, ``b' = b - W' μ`` (computed in float64, stored as
-float32): exact up to float rounding, clip included.
+float32): exact up to float rounding, clip included. A policy trained with ``model.goal_log_scale > 0``
+first maps the goal components ``obs[9:12]`` to ``sign(g)·ln(1 + |g|/scale)``; every format applies that
+map before the clamp (the bounds are then in feature units).
 """
 
 from __future__ import annotations
@@ -34,6 +36,8 @@ from typing import Any
 
 import torch
 from torch import nn
+
+from recipes.ppo_navigation.models import GoalLogFeatures
 
 __all__ = [
     "FoldedMLP",
@@ -71,6 +75,7 @@ class FoldedMLP:
     input_hi: torch.Tensor | None = None
     output_clip: float = 1.0
     normalization: dict[str, Any] = field(default_factory=dict)
+    goal_log_scale: float = 0.0  # > 0: obs[9:12] -> sign(g) ln(1 + |g| / scale) before the clamp (m)
 
     @property
     def in_features(self) -> int:
@@ -103,6 +108,7 @@ class _FoldedModule(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         f = self.folded
+        x = GoalLogFeatures(f.goal_log_scale)(x)
         if f.input_lo is not None:
             x = torch.maximum(torch.minimum(x, f.input_hi.to(x)), f.input_lo.to(x))
         for lin, (_, _, act, alpha) in zip(self.linears, f.layers):
@@ -149,7 +155,8 @@ def fold_policy(policy: nn.Module, output_clip: float = 1.0) -> FoldedMLP:
     mlp = getattr(policy, "mlp", policy)
     layers = _mlp_layers(mlp)
     norm = getattr(policy, "norm", None)
-    folded = FoldedMLP(layers=layers, output_clip=output_clip)
+    features = getattr(policy, "features", None)
+    folded = FoldedMLP(layers=layers, output_clip=output_clip, goal_log_scale=float(getattr(features, "scale", 0.0)))
     if norm is not None and getattr(norm, "enabled", False):
         # the same float32 arithmetic as RunningNorm.forward for the scale, then fold in float64
         scale = torch.sqrt(norm.var.detach().float().cpu() + norm.eps).double()
@@ -237,6 +244,10 @@ def _weights_header(folded: FoldedMLP, source: str) -> str:
         f"#define TQ_NUM_LAYERS {n}",
         f"#define TQ_MAX_WIDTH {max(folded.widths)}",
         f"#define TQ_INPUT_CLAMP {0 if folded.input_lo is None else 1}",
+        "/* > 0: obs[9..11] (goal, m) -> sign(g) * log1p(|g| * TQ_GOAL_LOG_INV_SCALE) before the clamp */",
+        f"#define TQ_GOAL_LOG {1 if folded.goal_log_scale > 0 else 0}",
+        f"#define TQ_GOAL_LOG_INV_SCALE "
+        f"{_c_float(1.0 / folded.goal_log_scale if folded.goal_log_scale > 0 else 0.0)}",
         f"#define TQ_OUTPUT_CLIP {_c_float(folded.output_clip)}",
         "",
     ]
@@ -478,7 +489,8 @@ def export_policy(
             raise RuntimeError(f"exported policy differs from torch by more than {tolerance * scale:g}: {bad}")
     try:
         folded = fold_policy(module)
-        architecture = {"widths": folded.widths, "activations": [a for _, _, a, _ in folded.layers]}
+        architecture = {"widths": folded.widths, "activations": [a for _, _, a, _ in folded.layers],
+                        "goal_log_scale": folded.goal_log_scale}
         normalization = folded.normalization or None
     except ValueError:
         architecture = normalization = None

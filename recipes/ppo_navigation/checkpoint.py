@@ -66,7 +66,7 @@ def find_checkpoint(path: str | Path) -> Path:
 
 
 def build_actor_critic_from_config(config: dict, action_spec=None):
-    """``(actor, critic, norm)`` shaped as the ``model`` section of a saved config dict says."""
+    """``(actor, critic, encoder)`` shaped as the ``model`` section of a saved config dict says."""
     model = config["model"]
     return make_actor_critic(
         actor_hidden=tuple(model["actor_hidden"]),
@@ -74,6 +74,7 @@ def build_actor_critic_from_config(config: dict, action_spec=None):
         activation=model["activation"],
         init_std=model["init_std"],
         normalize_observations=model["normalize_observations"],
+        goal_log_scale=model.get("goal_log_scale", 0.0),  # absent from checkpoints written before it existed
         action_spec=action_spec,
     )
 

@@ -28,7 +28,7 @@ import typing
 from dataclasses import dataclass, field
 from typing import Any
 
-from torchquad.envs import EffectsConfig, PointToPointConfig
+from torchquad.envs import EffectsConfig, PointToPointConfig, RewardConfig
 
 __all__ = ["TrainConfig", "PRESETS", "make_config", "apply_overrides", "config_to_dict"]
 
@@ -81,6 +81,9 @@ class ModelConfig:
     # evaluation, checkpoints' deployable policy and export. Averaging over iterations cancels the
     # iteration-to-iteration wander of the hover point that on-policy updates cause.
     ema_decay: float = 0.0
+    # > 0: the networks see the body-frame goal vector as sign(g)·ln(1 + |g|/scale) (m), which resolves
+    # centimetres near the goal (models.GoalLogFeatures); 0 = the raw vector
+    goal_log_scale: float = 0.0
 
 
 @dataclass
@@ -155,11 +158,16 @@ def _isaaclab() -> TrainConfig:
 def _fast() -> TrainConfig:
     return TrainConfig(
         preset="fast",
-        env=PointToPointConfig(num_envs=1024, compile_physics=False),
+        # the paper's task, plus a sharp precision term in the training reward (the goal condition, the
+        # observation and the action interface are the paper's; evaluation judges 0.2 m / 0.1 m as always)
+        env=PointToPointConfig(num_envs=1024, compile_physics=False,
+                               reward=RewardConfig(precision=20.0, precision_scale=0.1)),
         collector=CollectorConfig(steps_per_env=24, total_frames=8_000_000),
-        loss=LossConfig(entropy_coeff=0.0),
+        # lambda 0.99: advantages lean on returns more than on the critic, whose small errors near the goal
+        # otherwise bias the hover point by centimetres (measured: 1-3 cm -> 0.3-2 cm)
+        loss=LossConfig(entropy_coeff=0.0, lmbda=0.99),
         model=ModelConfig(actor_hidden=(64, 64), critic_hidden=(64, 64), activation="relu", init_std=0.3,
-                          normalize_observations=True, ema_decay=0.8),
+                          normalize_observations=True, goal_log_scale=0.05, ema_decay=0.8),
         optim=OptimConfig(num_epochs=5, num_minibatches=4),
     )
 

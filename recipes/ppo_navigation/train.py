@@ -76,15 +76,16 @@ def make_env(cfg: TrainConfig):
 
 def make_models(cfg: TrainConfig, env):
     m = cfg.model
-    actor, critic, norm = make_actor_critic(
+    actor, critic, encoder = make_actor_critic(
         actor_hidden=tuple(m.actor_hidden),
         critic_hidden=tuple(m.critic_hidden),
         activation=m.activation,
         init_std=m.init_std,
         normalize_observations=m.normalize_observations,
+        goal_log_scale=m.goal_log_scale,
         action_spec=env.action_spec,
     )
-    return actor.to(env.device), critic.to(env.device), norm
+    return actor.to(env.device), critic.to(env.device), encoder
 
 
 def make_loss(cfg: TrainConfig, actor, critic):
@@ -233,7 +234,7 @@ def main(cfg: TrainConfig) -> dict:
     ckpt_path = run_dir / "checkpoints" / "last.pt"
 
     env = make_env(cfg)
-    actor, critic, norm = make_models(cfg, env)
+    actor, critic, encoder = make_models(cfg, env)
     advantage, loss_module = make_loss(cfg, actor, critic)
     ema = PolicyAverage(actor, cfg.model.ema_decay) if cfg.model.ema_decay > 0 else None
     optimizer = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr)
@@ -312,7 +313,7 @@ def main(cfg: TrainConfig) -> dict:
             t_collected = time.perf_counter()
             timings = {"time/collect_s": t_collected - t_iter}
             stats = batch_statistics(data)
-            norm.update(data["observation"])
+            encoder.update(data["observation"])
 
             with torch.no_grad():
                 advantage(data)

@@ -17,7 +17,7 @@ of tensors it takes and returns.
 
 State ``st`` is a dict of structure-of-arrays tensors (components in rows, envs in columns):
 ``state [13, N]`` (p, q (w,x,y,z), v world, ω body), ``goal [3, N]``, ``count [N]`` (int64),
-``ep [4, N]`` (running reward-term sums), and, only when the effect is on, ``mass_scale``,
+``ep [K, N]`` (running sums of the K = len(REWARD_TERM_NAMES) reward terms), and, only when the effect is on, ``mass_scale``,
 ``inertia_scale``, ``ttw``, ``moment``, ``bias`` (``[N]``), ``wind_mean``, ``wind_gust`` (``[3, N]``),
 ``motor`` (``[4, N]``, the lagged (F, τ) wrench), ``fault_step``, ``fault_rotor`` (``[N]``, int64).
 
@@ -44,6 +44,10 @@ import torch
 
 from .. import dynamics
 from .config import PointToPointConfig
+
+# the per-step reward terms, in the order of ("info", "reward_terms")[..., k]
+REWARD_TERM_NAMES = ("lin_vel", "ang_vel", "distance_to_goal", "goal_reached", "precision")
+NUM_TERMS = len(REWARD_TERM_NAMES)
 
 __all__ = ["Kernels", "make_kernels", "observation_components"]
 
@@ -356,8 +360,10 @@ def make_kernels(cfg: PointToPointConfig, mixer: torch.Tensor, mixer_inv: torch.
             (step_dt * rw.ang_vel) * ang_sq,
             (step_dt * rw.distance) * (1.0 - torch.tanh(distance * (1.0 / rw.distance_scale))),
             torch.where(reached, step_dt * rw.goal_bonus, 0.0),
+            ((step_dt * rw.precision) * (1.0 - torch.tanh(distance * (1.0 / rw.precision_scale)))
+             if rw.precision != 0.0 else torch.zeros_like(distance)),
         ]
-        reward = terms[0] + terms[1] + terms[2] + terms[3]
+        reward = terms[0] + terms[1] + terms[2] + terms[3] + terms[4]
         ep = [e + t for e, t in zip(st["ep"].unbind(0), terms)]
         terminated = (p[2] < cfg.min_height) | (p[2] > cfg.max_height)
         truncated = (count >= max_steps) & ~terminated
@@ -469,7 +475,7 @@ def make_kernels(cfg: PointToPointConfig, mixer: torch.Tensor, mixer_inv: torch.
             distance = torch.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
             out.update(position=list(p), episode_reward_terms=ep, episode_length=count)
             if prev is None:
-                out.update(goal=goal, distance=distance, reward_terms=[zero] * 4)
+                out.update(goal=goal, distance=distance, reward_terms=[zero] * NUM_TERMS)
             else:
                 out.update(goal=[torch.where(m, g, pg) for g, pg in zip(goal, prev["goal"])],
                            distance=torch.where(m, distance, prev["distance"]),
@@ -497,13 +503,13 @@ def make_kernels(cfg: PointToPointConfig, mixer: torch.Tensor, mixer_inv: torch.
     # Kernel I/O is a handful of big tensors: every float input row in one [R, N] block, every int64 row in
     # another, and the outputs likewise (new state rows first, then output rows, then the flag rows), so a
     # compiled call allocates ~5 buffers instead of ~50 (Python-side overhead, not arithmetic, dominated).
-    fsizes = dict(state=13, goal=3, ep=4, mass_scale=1, inertia_scale=1, ttw=1, moment=1, bias=1, wind_mean=3,
+    fsizes = dict(state=13, goal=3, ep=NUM_TERMS, mass_scale=1, inertia_scale=1, ttw=1, moment=1, bias=1, wind_mean=3,
                   wind_gust=3, motor=4)
     isizes = dict(count=1, fault_step=1, fault_rotor=1)
     fkeys = tuple(k for k in keys if k in fsizes)
     ikeys = tuple(k for k in keys if k in isizes)
-    out_f = (("position", 3), ("goal", 3), ("distance", 1), ("reward_terms", 4),
-             ("episode_reward_terms", 4)) if report_info else ()
+    out_f = (("position", 3), ("goal", 3), ("distance", 1), ("reward_terms", NUM_TERMS),
+             ("episode_reward_terms", NUM_TERMS)) if report_info else ()
     out_i = (("episode_length", 1),) if report_info else ()
 
     def layout(blocks):

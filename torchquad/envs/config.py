@@ -34,11 +34,18 @@ def _check(name: str, ok: bool, allowed: str, value: Any) -> None:
 @dataclass(frozen=True)
 class RewardConfig:
     """Per-step reward ``step_dt · (lin_vel·|v_b|² + ang_vel·|ω_b|² + distance·(1 - tanh(d/distance_scale))
-    + goal_bonus · 1[d < goal_radius and |v_b| < goal_speed])``.
+    + goal_bonus · 1[d < goal_radius and |v_b| < goal_speed] + precision·(1 - tanh(d/precision_scale)))``.
 
     ``goal_bonus`` is the paper's addition (it gives no value): torchquad uses 10.0 per second of holding the
     goal, two thirds of the distance term's maximum, so that stopping precisely pays more than drifting
     near the goal. ``goal_bonus=0`` gives Isaac Lab's reward exactly.
+
+    ``precision`` (off by default, so the default is the paper's reward) is a second, sharper distance term
+    for centimetre hovering: the paper's term has a slope of only ``distance / distance_scale`` = 19 per m
+    and s near the goal, which leaves the learned hover point several centimetres of slack; ``precision=20,
+    precision_scale=0.1`` (the ``fast`` recipe preset) adds a slope of 200 within ~10 cm and nothing far away.
+    Units: weights per second of flight, scales in m. Each term is reported separately under
+    ``("info", "reward_terms")`` in the order of ``REWARD_TERM_NAMES``.
     """
 
     lin_vel: float = -0.05
@@ -48,6 +55,8 @@ class RewardConfig:
     goal_bonus: float = 10.0
     goal_radius: float = 0.2
     goal_speed: float = 0.1
+    precision: float = 0.0           # per s; 0 = the paper's reward
+    precision_scale: float = 0.1     # m
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -56,6 +65,7 @@ class RewardConfig:
         _check("reward.distance_scale", self.distance_scale > 0, "> 0 (m)", self.distance_scale)
         _check("reward.goal_radius", self.goal_radius > 0, "> 0 (m)", self.goal_radius)
         _check("reward.goal_speed", self.goal_speed > 0, "> 0 (m/s)", self.goal_speed)
+        _check("reward.precision_scale", self.precision_scale > 0, "> 0 (m)", self.precision_scale)
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,7 @@ from .config import PointToPointConfig
 
 __all__ = ["PointToPointEnv", "REWARD_TERM_NAMES"]
 
-REWARD_TERM_NAMES = ("lin_vel", "ang_vel", "distance_to_goal", "goal_reached")
+REWARD_TERM_NAMES = _step_kernel.REWARD_TERM_NAMES
 
 
 def _td(source: dict, batch_size: torch.Size, device) -> TensorDict:
@@ -188,7 +188,7 @@ class PointToPointEnv(EnvBase):
         state = torch.zeros(13, n, **f)
         state[3] = 1.0
         st = {"state": state, "goal": torch.zeros(3, n, **f),
-              "count": torch.zeros(n, dtype=torch.long, device=self.device), "ep": torch.zeros(4, n, **f)}
+              "count": torch.zeros(n, dtype=torch.long, device=self.device), "ep": torch.zeros(len(REWARD_TERM_NAMES), n, **f)}
         af = cfg.airframe
         init = {
             "mass_scale": lambda: torch.ones(n, **f),

@@ -30,12 +30,19 @@ void torchquad_policy(const float obs[TORCHQUAD_POLICY_OBS_DIM], float action[TO
     int layer, i, o;
 
     for (i = 0; i < TORCHQUAD_POLICY_OBS_DIM; ++i) {
-#if TQ_INPUT_CLAMP
-        /* the observation normaliser's clip, in raw units (normalisation is folded into layer 0) */
-        src[i] = tq_clampf(obs[i], tq_input_lo[i], tq_input_hi[i]);
-#else
-        src[i] = obs[i];
+        float x = obs[i];
+#if TQ_GOAL_LOG
+        if (i >= 9 && i < 12) {
+            /* log-scaled goal vector (the policy's GoalLogFeatures) */
+            const float m = log1pf(fabsf(x) * TQ_GOAL_LOG_INV_SCALE);
+            x = x < 0.0f ? -m : (x > 0.0f ? m : 0.0f);
+        }
 #endif
+#if TQ_INPUT_CLAMP
+        /* the observation normaliser's clip, in feature units (normalisation is folded into layer 0) */
+        x = tq_clampf(x, tq_input_lo[i], tq_input_hi[i]);
+#endif
+        src[i] = x;
     }
     for (layer = 0; layer < TQ_NUM_LAYERS; ++layer) {
         const float *w = tq_weight[layer];
