@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 import sys
 import time
@@ -74,6 +75,15 @@ def _median(values):
     return statistics.median(values) if values else None
 
 
+def _median_time(values):
+    """Median of times-to-event over seeds, a seed that never got there counting as later than any other
+    (so the median is "—" once half the seeds never got there)."""
+    if not values:
+        return None
+    m = statistics.median([math.inf if v is None else v for v in values])
+    return None if math.isinf(m) else m
+
+
 def main_cli() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--presets", nargs="+", default=["fast", "paper"])
@@ -124,14 +134,17 @@ def main_cli() -> None:
     medians = {}
     for preset in args.presets:
         rs = [r for r in results if r["preset"] == preset]
-        med = {k: _median([r[k] for r in rs]) for k in ("t90_s", "t95_s", "t2cm_s", "steps95")}
+        med = {k: _median_time([r[k] for r in rs]) for k in ("t90_s", "t95_s", "t2cm_s", "steps95")}
         med["all_seeds_95"] = all(r["t95_s"] is not None for r in rs)
         med["final_dist_median"] = _median([r["final"].get("final_distance_median") for r in rs])
+        med["final_drift_median"] = _median([r["final"].get("hover_drift_rms") for r in rs])
+        med["final_success_min"] = min((r["final"].get("success_rate") or 0.0) for r in rs)
         medians[preset] = med
         print(f"median over {len(rs)} seed(s), {preset}: 90 % at {_fmt(med['t90_s'])} s, 95 % at "
               f"{_fmt(med['t95_s'])} s ({_fmt(med['steps95'], '{:,.0f}')} steps), ≤2 cm at {_fmt(med['t2cm_s'])} s, "
-              f"final median distance {_fmt(med['final_dist_median'], '{:.4f}')} m; every seed reached 95 %: "
-              f"{med['all_seeds_95']}")
+              f"final median distance {_fmt(med['final_dist_median'], '{:.4f}')} m, final hover drift "
+              f"{_fmt(med['final_drift_median'], '{:.4f}')} m RMS; every seed reached 95 %: {med['all_seeds_95']}; "
+              f"lowest final success {med['final_success_min']:.3f}")
     if "fast" in medians and "paper" in medians and medians["fast"]["t95_s"] and medians["paper"]["t95_s"]:
         print(f"ratio paper/fast, time to 95 %: {medians['paper']['t95_s'] / medians['fast']['t95_s']:.1f}×")
     if args.json:

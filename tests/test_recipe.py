@@ -60,7 +60,7 @@ def test_presets_carry_the_documented_numbers():
     # fast: the paper's task and interface with a precision term in the training reward, log goal features
     # and lambda 0.99 (README, Results); the paper preset keeps the paper's reward and encoding
     assert fast.env.reward.precision == 20.0 and fast.env.reward.precision_scale == 0.1
-    assert fast.model.goal_log_scale == 0.05 and fast.loss.lmbda == 0.99 and fast.env.num_envs == 1024
+    assert fast.model.goal_log_scale == 0.02 and fast.loss.lmbda == 0.99 and fast.env.num_envs == 1024
     assert paper.env.reward.precision == 0.0 and paper.model.goal_log_scale == 0.0 and paper.loss.lmbda == 0.95
 
 

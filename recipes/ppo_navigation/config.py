@@ -8,10 +8,13 @@ Three presets (``preset=<name>`` on the command line):
 * ``isaaclab``: Isaac Lab's rsl_rl agent exactly (``../shared/reference/task_spec.md``): [64, 64] ELU,
   entropy 0, 200 iterations × 98 304 frames, seed 42, on Isaac Lab's own task variant
   (fixed start, no goal bonus, 499-step time-out).
-* ``fast``: chosen by measurement to reach ≥ 95 % held-goal success in seconds on a 2-core CPU
-  (see README's results table and ``bench/time_to_success.py``): 1024 envs, 64 × 64 ReLU, initial action
-  std 0.3, running observation normalisation, no entropy bonus, and a moving average of the actor
-  (decay 0.8 per iteration) as the evaluated/deployed policy.
+* ``fast``: chosen by measurement to reach ≥ 95 % held-goal success in seconds on a 2-core CPU and to
+  hover within a centimetre soon after (see README's results table and ``bench/time_to_success.py``):
+  1024 envs, 64 × 64 ReLU, initial action std 0.3, running observation normalisation, no entropy bonus,
+  a moving average of the actor (decay 0.8 per iteration) as the evaluated/deployed policy, and three
+  precision measures: a sharp precision term in the training reward (``env.reward.precision=20``,
+  ``precision_scale=0.1``), log-scaled goal features for both networks (``model.goal_log_scale=0.02``)
+  and GAE λ 0.99. The observation and action interface and the success test are the paper's.
 * ``fast_dr``: ``fast`` trained with domain randomisation (mass, inertia, thrust-to-weight, moment scale),
   thrust noise and sag, wind with gusts and drag, motor lag, one step of action latency and sensor noise (``bench/robustness.py`` compares it with
   ``fast`` on the robustness grid).
@@ -164,10 +167,10 @@ def _fast() -> TrainConfig:
                                reward=RewardConfig(precision=20.0, precision_scale=0.1)),
         collector=CollectorConfig(steps_per_env=24, total_frames=8_000_000),
         # lambda 0.99: advantages lean on returns more than on the critic, whose small errors near the goal
-        # otherwise bias the hover point by centimetres (measured: 1-3 cm -> 0.3-2 cm)
+        # otherwise bias the hover point by centimetres (README, Results: ablation)
         loss=LossConfig(entropy_coeff=0.0, lmbda=0.99),
         model=ModelConfig(actor_hidden=(64, 64), critic_hidden=(64, 64), activation="relu", init_std=0.3,
-                          normalize_observations=True, goal_log_scale=0.05, ema_decay=0.8),
+                          normalize_observations=True, goal_log_scale=0.02, ema_decay=0.8),
         optim=OptimConfig(num_epochs=5, num_minibatches=4),
     )
 

@@ -28,9 +28,10 @@ class GoalLogFeatures(nn.Module):
 
     Why: goals are drawn metres away, so after normalisation by the batch's spread a 1 cm error is a
     ~0.005 input change and the learned hover point has centimetres of slack. The log map keeps metres of
-    range while giving errors below ``scale`` a slope of ``1 / scale``; measured on the fast preset it is
-    the difference between a 5-13 cm and a ~1 cm steady-state offset (README, Results). Monotone and
-    odd, so nothing about the task is hidden; the policy still consumes the paper's 12 observations.
+    range while giving errors below ``scale`` a slope of ``1 / scale`` (README, Results: with the fast
+    preset's other settings, scale 0.02 m halved the median final distance of scale 0.05 m, 0.8 vs 1.7 cm
+    over 5 seeds). Monotone and odd, so nothing about the task is hidden; the policy still consumes the
+    paper's 12 observations.
     """
 
     def __init__(self, scale: float = 0.0):
