@@ -62,6 +62,8 @@ def test_presets_carry_the_documented_numbers():
     assert fast.env.reward.precision == 20.0 and fast.env.reward.precision_scale == 0.1
     assert fast.model.goal_log_scale == 0.02 and fast.loss.lmbda == 0.99 and fast.env.num_envs == 1024
     assert paper.env.reward.precision == 0.0 and paper.model.goal_log_scale == 0.0 and paper.loss.lmbda == 0.95
+    assert dr.env.reward.precision == 0.0 and dr.model.goal_log_scale == 0.0 and dr.loss.lmbda == 0.95
+    assert fast.model.goal_log_scale == 0.02  # building fast_dr did not change fast's shared sections
 
 
 def test_sim2real_section_wraps_the_training_env_in_transforms():

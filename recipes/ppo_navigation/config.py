@@ -16,8 +16,9 @@ Three presets (``preset=<name>`` on the command line):
   ``precision_scale=0.1``), log-scaled goal features for both networks (``model.goal_log_scale=0.02``)
   and GAE λ 0.99. The observation and action interface and the success test are the paper's.
 * ``fast_dr``: ``fast`` trained with domain randomisation (mass, inertia, thrust-to-weight, moment scale),
-  thrust noise and sag, wind with gusts and drag, motor lag, one step of action latency and sensor noise (``bench/robustness.py`` compares it with
-  ``fast`` on the robustness grid).
+  thrust noise and sag, wind with gusts and drag, motor lag, one step of action latency and sensor noise,
+  without ``fast``'s precision measures (measured more robust without them); ``bench/robustness.py``
+  compares it with ``fast`` on the robustness grid.
 
 Any field can be overridden with dotted ``section.field=value`` arguments, e.g.
 ``python -m recipes.ppo_navigation preset=fast env.num_envs=512 optim.lr=3e-4 seed=3``.
@@ -192,7 +193,12 @@ def _fast_dr() -> TrainConfig:
         motor_time_constant=0.03,
     )
     cfg.preset = "fast_dr"
-    cfg.env = cfg.env.replace(effects=effects)
+    # fast's precision measures off: under these disturbances the stiffer precise policy measured less
+    # robust (bench/robustness.py: >= 90 % up to 1.35 m/s of wind and 1 step of latency, against 2.7 m/s
+    # and 2 steps without them), and robustness is what this preset is for
+    cfg.env = cfg.env.replace(effects=effects, reward=RewardConfig())
+    cfg.model.goal_log_scale = 0.0
+    cfg.loss.lmbda = 0.95
     cfg.sim2real = Sim2RealConfig(action_delay=1, noise_lin_vel=0.02, noise_ang_vel=0.05,
                                   noise_projected_gravity=0.01, noise_goal=0.01)
     cfg.collector.total_frames = 12_000_000
