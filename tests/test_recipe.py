@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import math
 import json
 import os
 import signal
@@ -13,6 +14,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from tensordict import TensorDict
 
 from recipes.ppo_navigation.checkpoint import CheckpointError, load_checkpoint, load_policy
 from recipes.ppo_navigation.config import PRESETS, make_config
@@ -222,3 +224,32 @@ def test_short_training_beats_a_random_policy(tmp_path):
     assert rand["crash_rate"] > 0.9
     assert trained["crash_rate"] < rand["crash_rate"] - 0.5
     assert trained_return > rand_return + 20.0, (trained_return, rand_return)
+
+
+def test_batch_statistics_rates_are_nan_when_no_episode_ended():
+    from recipes.ppo_navigation.train import batch_statistics
+    from torchquad.envs import REWARD_TERM_NAMES
+
+    def batch(done_at_last: bool, terminated: bool = False):
+        n, t, k = 4, 3, len(REWARD_TERM_NAMES)
+        flags = torch.zeros(n, t, 1, dtype=torch.bool)
+        term, trunc = flags.clone(), flags.clone()
+        if done_at_last:
+            (term if terminated else trunc)[:, -1] = True
+        reached = torch.ones(n, t, 1, dtype=torch.bool)
+        info = TensorDict({"distance": torch.full((n, t, 1), 0.05), "goal_reached": reached,
+                           "episode_reward_terms": torch.ones(n, t, k),
+                           "episode_length": torch.full((n, t, 1), 500)}, batch_size=[n, t])
+        nxt = TensorDict({"reward": torch.ones(n, t, 1), "done": term | trunc, "terminated": term,
+                          "truncated": trunc, "info": info}, batch_size=[n, t])
+        return TensorDict({"next": nxt}, batch_size=[n, t])
+
+    none_ended = batch_statistics(batch(False))
+    assert none_ended["train/episodes_finished"] == 0
+    for key in ("train/success_rate", "train/crash_rate", "train/timeout_rate", "train/final_distance"):
+        assert math.isnan(none_ended[key]), key  # not 0: no episode ended, nothing to rate
+    held = batch_statistics(batch(True))
+    assert held["train/success_rate"] == 1.0 and held["train/timeout_rate"] == 1.0 and held["train/crash_rate"] == 0.0
+    assert held["train/final_distance"] == pytest.approx(0.05)
+    crashed = batch_statistics(batch(True, terminated=True))
+    assert crashed["train/success_rate"] == 0.0 and crashed["train/crash_rate"] == 1.0

@@ -177,7 +177,9 @@ def batch_statistics(data: TensorDict) -> dict[str, float]:
     terminated = nxt["terminated"].squeeze(-1)
     truncated = nxt["truncated"].squeeze(-1)
     finished = done.sum()
-    denom = finished.clamp_min(1).to(torch.float32)
+    # rates over the episodes that ended in this batch: NaN (not 0) when none did, e.g. once every
+    # episode runs to the time limit and they all end in some other iteration
+    denom = torch.where(finished > 0, finished.to(torch.float32), torch.nan)
     stats["train/episodes_finished"] = finished.to(torch.float32)
     stats["train/crash_rate"] = terminated.sum() / denom
     stats["train/timeout_rate"] = truncated.sum() / denom
