@@ -98,6 +98,7 @@ class _FoldedModule(nn.Module):
     def __init__(self, folded: FoldedMLP):
         super().__init__()
         self.folded = folded
+        self.features = GoalLogFeatures(folded.goal_log_scale)
         self.linears = nn.ModuleList()
         for w, b, _, _ in folded.layers:
             lin = nn.Linear(w.shape[1], w.shape[0])
@@ -108,7 +109,7 @@ class _FoldedModule(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         f = self.folded
-        x = GoalLogFeatures(f.goal_log_scale)(x)
+        x = self.features(x)
         if f.input_lo is not None:
             x = torch.maximum(torch.minimum(x, f.input_hi.to(x)), f.input_lo.to(x))
         for lin, (_, _, act, alpha) in zip(self.linears, f.layers):

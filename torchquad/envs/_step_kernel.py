@@ -363,7 +363,7 @@ def make_kernels(cfg: PointToPointConfig, mixer: torch.Tensor, mixer_inv: torch.
             ((step_dt * rw.precision) * (1.0 - torch.tanh(distance * (1.0 / rw.precision_scale)))
              if rw.precision != 0.0 else torch.zeros_like(distance)),
         ]
-        reward = terms[0] + terms[1] + terms[2] + terms[3] + terms[4]
+        reward = sum(terms[1:], terms[0])  # left to right, as the terms are listed
         ep = [e + t for e, t in zip(st["ep"].unbind(0), terms)]
         terminated = (p[2] < cfg.min_height) | (p[2] > cfg.max_height)
         truncated = (count >= max_steps) & ~terminated
