@@ -276,19 +276,23 @@ def test_urdf_base_link_sets_body_axes():
         Airframe.from_urdf(TWO_BODY_URDF, base_link="nope")
 
 
-def test_urdf_errors():
-    no_mass = TWO_BODY_URDF.replace('<mass value="1.0"/>', '<mass value="0"/>').replace('<mass value="3.0"/>', '<mass value="0"/>')
-    with pytest.raises(ValueError, match="mass"):
-        Airframe.from_urdf(no_mass)
-    negative = TWO_BODY_URDF.replace('<mass value="3.0"/>', '<mass value="-3.0"/>')
-    with pytest.raises(ValueError, match="mass"):
-        Airframe.from_urdf(negative)
-    no_rotors = TWO_BODY_URDF.replace('name="prop', 'name="arm').replace('link="prop', 'link="arm')
-    with pytest.raises(ValueError, match="rotor"):
-        Airframe.from_urdf(no_rotors)
-    bad_spin = TWO_BODY_URDF.replace('<link name="base_link">', '<torchquad rotor_spin="1 1 1 0"/><link name="base_link">')
-    with pytest.raises(ValueError, match="rotor_spin"):
-        Airframe.from_urdf(bad_spin)
+@pytest.mark.parametrize(
+    "edits,match",
+    [
+        ([('<mass value="1.0"/>', '<mass value="0"/>'), ('<mass value="3.0"/>', '<mass value="0"/>')], "mass"),
+        ([('<mass value="3.0"/>', '<mass value="-3.0"/>')], "mass"),
+        ([('name="prop', 'name="arm'), ('link="prop', 'link="arm')], "rotor"),
+        ([('<link name="base_link">', '<torchquad rotor_spin="1 1 1 0"/><link name="base_link">')], "rotor_spin"),
+    ],
+    ids=["no-mass", "negative-mass", "no-rotors", "bad-spin"],
+)
+def test_urdf_errors(edits, match):
+    urdf = TWO_BODY_URDF
+    for old, new in edits:
+        urdf = urdf.replace(old, new)
+    assert urdf != TWO_BODY_URDF  # the edit applied: the error comes from the broken field
+    with pytest.raises(ValueError, match=match):
+        Airframe.from_urdf(urdf)
 
 
 # ---- packaging: the URDF ships as package data ---------------------------------------------

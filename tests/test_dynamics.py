@@ -107,14 +107,19 @@ def test_thrust_commands_above_and_below_hover_climb_and_sink(integrator):
 
 
 # ---- ballistic motion ----------------------------------------------------------------------
+def _free_fall(dtype, integrator: str, velocity, dt: float = 0.01, steps: int = 100, z0: float = 10.0):
+    """Three drones released at height ``z0`` with ``velocity``, no wrench: ``(state, t_end)``."""
+    params = D.body_params(CF, dtype=dtype)
+    state = make_state(3, dtype, position=[0, 0, z0], velocity=velocity)
+    for _ in range(steps):
+        state = D.step(state, zeros(3, dtype), zeros(3, dtype), params, dt, integrator)
+    return state, steps * dt
+
+
 @BY_DTYPE
 def test_free_fall_semi_implicit_euler_has_the_known_first_order_error(dtype):
-    dt, steps, z0 = 0.01, 100, 10.0
-    params = D.body_params(CF, dtype=dtype)
-    state = make_state(3, dtype, position=[0, 0, z0], velocity=[0.3, -0.2, 0.0])
-    for _ in range(steps):
-        state = D.step(state, zeros(3, dtype), zeros(3, dtype), params, dt, "semi_implicit_euler")
-    t_end = steps * dt
+    dt, z0 = 0.01, 10.0
+    state, t_end = _free_fall(dtype, "semi_implicit_euler", [0.3, -0.2, 0.0], dt=dt, z0=z0)
     exact = z0 - 0.5 * G * t_end**2
     # v_k = -g k dt exactly, and p_n = z0 - g dt^2 n (n + 1) / 2 = exact - g t dt / 2: an O(dt) error
     bound = 0.5 * G * t_end * dt
@@ -129,12 +134,8 @@ def test_free_fall_semi_implicit_euler_has_the_known_first_order_error(dtype):
 
 @BY_DTYPE
 def test_free_fall_rk4_is_exact(dtype):
-    dt, steps, z0 = 0.01, 100, 10.0
-    params = D.body_params(CF, dtype=dtype)
-    state = make_state(3, dtype, position=[0, 0, z0], velocity=[0.3, -0.2, 1.0])
-    for _ in range(steps):
-        state = D.step(state, zeros(3, dtype), zeros(3, dtype), params, dt, "rk4")
-    t_end = steps * dt
+    z0 = 10.0
+    state, t_end = _free_fall(dtype, "rk4", [0.3, -0.2, 1.0], z0=z0)
     tol = 2e-5 if dtype == torch.float32 else 1e-12  # RK4 integrates a quadratic exactly: only rounding
     np.testing.assert_allclose(state.position[:, 2].double().numpy(), z0 + 1.0 * t_end - 0.5 * G * t_end**2, atol=tol)
     np.testing.assert_allclose(state.linear_velocity[:, 2].double().numpy(), 1.0 - G * t_end, atol=tol)
